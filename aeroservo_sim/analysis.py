@@ -1,0 +1,183 @@
+"""Post-processing of a response: RMS, dominant frequency and the type of motion.
+
+Settled part
+    Transients are skipped by keeping only ``t >= settle_time``; by default the second half of
+    the run (``settle_time = t_end / 2``). Pass ``settle_time`` to override.
+RMS
+    Root mean square about the mean over the settled part, per signal.
+Dominant frequency
+    The peak of the Hann-windowed, zero-padded spectrum of the reference signal (the first
+    nonlinear parameter, else the first coordinate) over the settled part, refined by a
+    parabola through the three highest bins.
+Classification (the five motions of Conner et al. 1997), in this order:
+    ``divergent``  the run was stopped by the divergence check, or the oscillation amplitude
+                   (standard deviation) of the last tenth of the settled part exceeds twice that
+                   of its first tenth;
+    ``decay``      that amplitude ratio is below 0.5, or the settled motion is smaller than
+                   ``1e-9`` times the run's initial motion (it has died out);
+    ``harmonic_lco`` a stationary oscillation in which, for every coordinate, the fundamental
+                   (the reference's spectral peak +-15 %) holds at least 99 % of the variance
+                   (on the Conner airfoil the 11 Hz LCO gives 0.997 or more, the non-harmonic
+                   5 Hz LCO 0.95 ... 0.98);
+    ``periodic_lco`` otherwise, if the signal repeats: the normalized misfit
+                   ``||s(t + P) - s(t)|| / ||s||`` is below 0.1 for some period P that is a
+                   multiple (1 ... 8) of the fundamental period;
+    ``chaotic``    otherwise.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ['ResponseSummary', 'summarize', 'settled_slice', 'dominant_frequency', 'classify',
+           'REGIMES', 'summary_from_arrays']
+
+REGIMES = ('decay', 'periodic_lco', 'chaotic', 'harmonic_lco', 'divergent')
+HARMONIC_FRACTION = 0.99
+PERIODIC_MISFIT = 0.10
+DECAY_RATIO = 0.5
+GROWTH_RATIO = 2.0
+
+
+@dataclass
+class ResponseSummary:
+    regime: str
+    rms: dict
+    frequency: float
+    steps: int
+    settle_time: float
+    harmonic_fraction: float
+    periodic_misfit: float
+    region_switches: int
+    status: str
+
+    def as_dict(self):
+        return {'regime': self.regime, 'rms': self.rms, 'frequency': self.frequency,
+                'steps': self.steps, 'settle_time': self.settle_time,
+                'harmonic_fraction': self.harmonic_fraction,
+                'periodic_misfit': self.periodic_misfit,
+                'region_switches': self.region_switches, 'status': self.status}
+
+
+def settled_slice(t, settle_time=None):
+    """Index slice of the settled part: ``t >= settle_time`` (default: the second half)."""
+    t = np.asarray(t)
+    if settle_time is None:
+        settle_time = t[0] + 0.5 * (t[-1] - t[0])
+    start = int(np.searchsorted(t, settle_time - 1e-12))
+    return slice(min(start, max(len(t) - 2, 0)), len(t))
+
+
+def dominant_frequency(signal, dt):
+    """Dominant frequency [Hz] of ``signal`` sampled at ``dt`` (0 for a constant signal)."""
+    s = np.asarray(signal, float) - np.mean(signal)
+    if s.size < 4 or not np.any(s):
+        return 0.0
+    nfft = 1 << int(np.ceil(np.log2(4 * s.size)))
+    spec = np.abs(np.fft.rfft(s * np.hanning(s.size), nfft))
+    spec[0] = 0.0
+    i = int(np.argmax(spec))
+    if 0 < i < spec.size - 1:
+        a, b, c = np.log(spec[i - 1:i + 2] + 1e-300)
+        denom = a - 2 * b + c
+        shift = 0.5 * (a - c) / denom if denom != 0 else 0.0
+    else:
+        shift = 0.0
+    return float((i + shift) / (nfft * dt))
+
+
+def _harmonic_fraction(s, dt, f0):
+    s = s - s.mean()
+    if f0 <= 0 or not np.any(s):
+        return 0.0
+    spec = np.abs(np.fft.rfft(s * np.hanning(s.size))) ** 2
+    f = np.fft.rfftfreq(s.size, dt)
+    band = (f > 0.85 * f0) & (f < 1.15 * f0)
+    return float(spec[band].sum() / spec[1:].sum())
+
+
+def _periodic_misfit(s, dt, f0):
+    s = s - s.mean()
+    norm = np.linalg.norm(s)
+    if f0 <= 0 or norm == 0:
+        return float('inf')
+    best = float('inf')
+    for m in range(1, 9):
+        lag = int(round(m / (f0 * dt)))
+        if lag >= s.size // 2:
+            break
+        # search a few samples around the nominal lag: the period is only known to +-1 bin
+        for d in range(-3, 4):
+            L = lag + d
+            if L <= 0:
+                continue
+            a, b = s[L:], s[:-L]
+            best = min(best, float(np.linalg.norm(a - b) / np.linalg.norm(b)))
+    return best
+
+
+def classify(t, ref, status='ok', settle_time=None, initial_scale=None, signals=None):
+    """Classify the motion of the reference signal ``ref`` (see the module docstring).
+
+    ``signals`` (N, m), the coordinates, enter the harmonic test (default: ``ref`` alone).
+
+    Returns
+    -------
+    regime, frequency, harmonic_fraction, periodic_misfit
+    """
+    t = np.asarray(t, float)
+    ref = np.asarray(ref, float)
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    if status == 'diverged':
+        return 'divergent', dominant_frequency(ref, dt), 0.0, float('inf')
+    sl = settled_slice(t, settle_time)
+    s = ref[sl]
+    tenth = max(s.size // 10, 2)
+    first, last = np.std(s[:tenth]), np.std(s[-tenth:])
+    scale = initial_scale if initial_scale is not None else max(np.abs(ref).max(), 1e-300)
+    f0 = dominant_frequency(s, dt)
+    if last > GROWTH_RATIO * first and last > 1e-9 * scale:
+        return 'divergent', f0, 0.0, float('inf')
+    if last < DECAY_RATIO * first or np.std(s) <= 1e-9 * scale:
+        return 'decay', f0, 0.0, float('inf')
+    group = ref[:, None] if signals is None else np.asarray(signals, float).reshape(len(t), -1)
+    hf = min(_harmonic_fraction(group[sl, i], dt, f0) for i in range(group.shape[1]))
+    pm = _periodic_misfit(s, dt, f0)
+    if hf >= HARMONIC_FRACTION:
+        return 'harmonic_lco', f0, hf, pm
+    if pm < PERIODIC_MISFIT:
+        return 'periodic_lco', f0, hf, pm
+    return 'chaotic', f0, hf, pm
+
+
+def summary_from_arrays(t, signals, names, ref, status='ok', settle_time=None,
+                        region=None):
+    """Summary from plain arrays (used for bags as well as offline results).
+
+    Parameters
+    ----------
+    t : ndarray (N,)
+    signals : ndarray (N, m)
+        The signals whose RMS is reported (the coordinates).
+    names : list of str
+        Their names (the JSON keys).
+    ref : ndarray (N,)
+        The reference signal for frequency and classification.
+    region : ndarray (N,), optional
+        Active region per sample, to count region switches.
+    """
+    t = np.asarray(t, float)
+    signals = np.asarray(signals, float).reshape(len(t), -1)
+    regime, f0, hf, pm = classify(t, ref, status, settle_time, signals=signals)
+    sl = settled_slice(t, settle_time)
+    rms = {n: float(np.std(signals[sl, i])) for i, n in enumerate(names)}
+    switches = int(np.count_nonzero(np.diff(region))) if region is not None and len(region) else 0
+    return ResponseSummary(regime, rms, f0, len(t) - 1, float(t[sl.start]), hf,
+                           (None if not np.isfinite(pm) else pm), switches, status)
+
+
+def summarize(result, settle_time=None):
+    """Summary of a :class:`~aeroservo_sim.simulate.SimulationResult`."""
+    n = len(result.coordinates)
+    ref = result.v[:, 0] if result.v.shape[1] else result.x[:, 0]
+    return summary_from_arrays(result.t, result.x[:, :n], result.coordinates, ref,
+                               result.status, settle_time, result.region)

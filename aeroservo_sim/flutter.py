@@ -1,0 +1,156 @@
+"""Linear flutter analysis of the sub-linear systems (eigenvalues of the state matrix).
+
+For each region the eigenvalues of A(U) are computed over a range of airspeeds (the "p method"
+on the Roger state-space). The flutter speed is the first airspeed where an eigenvalue crosses
+into the right half-plane, refined by Brent's method on the largest real part; its frequency
+is the imaginary part of that eigenvalue. A real eigenvalue crossing is reported as static
+divergence (frequency 0).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from .statespace import aeroelastic_system
+
+__all__ = ['FlutterResult', 'eigenvalues', 'flutter_point', 'flutter_analysis',
+           'parameter_sweep', 'modal_table']
+
+_OSC = 1e-6  # rad/s: eigenvalues with a smaller imaginary part count as non-oscillatory
+
+
+@dataclass
+class FlutterResult:
+    """Flutter of one region: ``flutter_speed`` [m/s] and ``flutter_frequency`` [Hz] (None if
+    stable over the range), plus the modal frequencies [Hz] and damping ratios over speed."""
+    region: str
+    flutter_speed: float
+    flutter_frequency: float
+    kind: str                  # 'flutter', 'divergence' or 'none'
+    speeds: np.ndarray
+    frequency: np.ndarray      # (n_speeds, n_modes) Hz, NaN-padded
+    damping: np.ndarray        # (n_speeds, n_modes) damping ratio -Re/|lambda|
+
+    def as_dict(self):
+        return {'name': self.region, 'flutter_speed': self.flutter_speed,
+                'flutter_frequency': self.flutter_frequency, 'kind': self.kind}
+
+
+def eigenvalues(model, speed, region, gain=None):
+    """Eigenvalues of the region's state matrix at ``speed`` (closed through ``gain(sys)`` if
+    given: a function returning the closed-loop A)."""
+    sys = aeroelastic_system(model, speed, region)
+    A = sys.A if gain is None else gain(sys)
+    return np.linalg.eigvals(A)
+
+
+def _growth(model, region, gain):
+    def g(u):
+        lam = eigenvalues(model, u, region, gain)
+        return float(np.max(lam.real))
+    return g
+
+
+def flutter_point(model, region, speeds, gain=None):
+    """First instability of ``region`` over the increasing ``speeds``.
+
+    Returns
+    -------
+    speed, frequency, kind : float or None, float or None, str
+    """
+    g = _growth(model, region, gain)
+    prev_u, prev_g = None, None
+    for u in speeds:
+        gu = g(u)
+        if gu > 0:
+            if prev_u is None:
+                ucrit = float(u)
+            else:
+                ucrit = brentq(g, prev_u, u, xtol=1e-6, rtol=1e-10)
+            lam = eigenvalues(model, ucrit * (1 + 1e-9), region, gain)
+            crit = lam[np.argmax(lam.real)]
+            if abs(crit.imag) < _OSC:
+                return ucrit, 0.0, 'divergence'
+            return ucrit, float(abs(crit.imag) / (2 * np.pi)), 'flutter'
+        prev_u, prev_g = u, gu
+    return None, None, 'none'
+
+
+def modal_table(model, region, speeds, gain=None):
+    """Frequencies [Hz] and damping ratios of the oscillatory eigenvalues over ``speeds``,
+    sorted by frequency at each speed (rows NaN-padded to the largest count)."""
+    rows_f, rows_z = [], []
+    for u in speeds:
+        lam = eigenvalues(model, u, region, gain)
+        osc = lam[lam.imag > _OSC]
+        osc = osc[np.argsort(osc.imag)]
+        rows_f.append(osc.imag / (2 * np.pi))
+        rows_z.append(-osc.real / np.abs(osc))
+    width = max(len(r) for r in rows_f)
+    pad = np.full((len(speeds), width), np.nan)
+    f, z = pad.copy(), pad.copy()
+    for i, (rf, rz) in enumerate(zip(rows_f, rows_z)):
+        f[i, :len(rf)] = rf
+        z[i, :len(rz)] = rz
+    return f, z
+
+
+def flutter_analysis(model, speeds=None, gain=None, regions=None):
+    """Flutter speed and frequency of each region.
+
+    Parameters
+    ----------
+    model : Model
+    speeds : array_like, optional
+        Increasing airspeeds [m/s] to scan; default 1 to 60 m/s in 0.25 m/s steps.
+    gain : callable, optional
+        ``gain(ContinuousSystem) -> A_closed`` for a closed loop.
+    regions : list of int, optional
+        Which regions (default all).
+
+    Returns
+    -------
+    list of FlutterResult
+    """
+    speeds = np.arange(1.0, 60.0 + 1e-9, 0.25) if speeds is None else np.asarray(speeds, float)
+    if speeds.ndim != 1 or speeds.size < 2 or np.any(np.diff(speeds) <= 0) or speeds[0] <= 0:
+        raise ValueError('speeds must be positive and strictly increasing (at least two)')
+    out = []
+    for r in (range(len(model.regions)) if regions is None else regions):
+        u, f, kind = flutter_point(model, r, speeds, gain)
+        freq, damp = modal_table(model, r, speeds, gain)
+        out.append(FlutterResult(model.regions[r].name, u, f, kind, speeds, freq, damp))
+    return out
+
+
+def parameter_sweep(model, name, values, speeds=None, region=None, progress=None):
+    """Flutter speed and frequency of one region as a named model parameter varies.
+
+    Parameters
+    ----------
+    model : Model
+    name : str
+        A parameter of the model file's ``parameters`` section (e.g. ``K_beta``).
+    values : array_like
+    speeds : array_like, optional
+        As in :func:`flutter_analysis`.
+    region : int, optional
+        Default: the model's ``nominal_region``.
+    progress : callable, optional
+        Called with (done, total).
+
+    Returns
+    -------
+    list of dict
+        ``{'value', 'flutter_speed', 'flutter_frequency'}`` per value.
+    """
+    speeds = np.arange(1.0, 60.0 + 1e-9, 0.25) if speeds is None else np.asarray(speeds, float)
+    region = model.nominal_region if region is None else region
+    points = []
+    for i, v in enumerate(values):
+        m = model.with_parameters(**{name: float(v)})
+        u, f, _ = flutter_point(m, region, speeds)
+        points.append({'value': float(v), 'flutter_speed': u, 'flutter_frequency': f})
+        if progress:
+            progress(i + 1, len(values))
+    return points

@@ -1,0 +1,582 @@
+"""Model files: the nonlinear aeroelastic system split into sub-linear systems (regions).
+
+A model file (YAML, read with ``yaml.safe_load``) describes, in SI units:
+
+``name``, ``description``
+    Free text.
+``parameters``
+    Named numbers (or expressions of earlier ones) that other entries may use, e.g.
+    ``K_beta: 3.9`` and ``delta0: radians(2.12)``. A named parameter can be swept
+    (``aeroservo-sim flutter --sweep K_beta=0:5:101``).
+``coordinates``
+    List of ``{name, unit, description}``: the generalized coordinates xi.
+``structure``
+    ``M``, ``B``, ``K``: generalized mass, damping and stiffness (n x n).
+``aerodynamics``
+    ``type: theodorsen`` with ``semichord``, ``elastic_axis`` (a), ``hinge`` (c) and
+    ``dofs`` mapping ``plunge``/``pitch``/``flap`` to coordinate names; or ``type: tabulated``
+    with ``file`` (.npz, .mat or .yaml holding ``k``, ``Qhh`` and optionally ``Qhg``) and
+    ``reference_length``. ``gust: true`` adds the gust column. ``rfa`` sets ``lag_roots``,
+    ``k_max`` and ``n_k`` (Theodorsen only). ``type: none`` for a structure in vacuum.
+``flight``
+    ``density`` [kg/m^3] and ``speeds`` [m/s] (or one ``speed``).
+``inputs``
+    External generalized forces: ``{name, unit, force: {coordinate: coefficient}}``.
+``nonlinear_parameters``
+    ``{name, unit, coefficients: {coordinate: c}, rate_coefficients: {...}, breakpoints}``:
+    V = c . xi + c_rate . xi'. Breakpoints (strictly increasing) split V's axis into cells;
+    several parameters make a grid whose cells are the regions.
+``scheme``
+    ``switch`` (default: one sub-system per cell) or ``interpolate`` (breakpoints are grid
+    nodes, one sub-system per node, matrices interpolated linearly between nodes).
+``regions``
+    One entry per cell (or node) of the grid: ``{name, cell: [i, j, ...]}`` with optional
+    overrides ``M``, ``B``, ``K`` and an ``offset_force: {coordinate: value}`` (the affine
+    term on the right-hand side, e.g. +-K_beta delta0 for freeplay).
+``nominal_region``
+    The region that is the linear system without the nonlinearity (flutter sweeps use it).
+``outputs``
+    ``{name, unit, kind, coefficients}`` with kind ``displacement``, ``velocity``,
+    ``acceleration`` or ``load`` (``coefficients . (K_r xi - offset_r)``: modal superposition
+    of the elastic forces). Default: the displacement of every coordinate.
+``limits``
+    ``{coordinate: bound}``: a run whose coordinate exceeds its bound is ``divergent``.
+"""
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from .errors import ModelError
+from .expressions import evaluate
+
+__all__ = ['Model', 'Coordinate', 'NonlinearParameter', 'Region', 'Output', 'InputChannel',
+           'Aerodynamics', 'load_model', 'model_from_dict', 'FORMAT_KEYS']
+
+FORMAT_KEYS = {'name', 'description', 'parameters', 'coordinates', 'structure', 'aerodynamics',
+               'flight', 'inputs', 'nonlinear_parameters', 'scheme', 'regions',
+               'nominal_region', 'outputs', 'limits'}
+OUTPUT_KINDS = ('displacement', 'velocity', 'acceleration', 'load')
+
+
+@dataclass
+class Coordinate:
+    name: str
+    unit: str
+    description: str = ''
+
+
+@dataclass
+class InputChannel:
+    name: str
+    unit: str
+    force: np.ndarray
+
+
+@dataclass
+class NonlinearParameter:
+    name: str
+    unit: str
+    coefficients: np.ndarray       # on xi
+    rate_coefficients: np.ndarray  # on xi'
+    breakpoints: np.ndarray
+
+
+@dataclass
+class Region:
+    name: str
+    cell: tuple
+    M: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    offset_force: np.ndarray
+
+
+@dataclass
+class Output:
+    name: str
+    unit: str
+    kind: str
+    coefficients: np.ndarray
+
+
+@dataclass
+class Aerodynamics:
+    """Aerodynamic model after the Roger fit (``rfa`` is None for ``type: none``)."""
+    kind: str
+    reference_length: float
+    rfa: object = None
+    rfa_gust: object = None
+    table_k: np.ndarray = None
+    table_Q: np.ndarray = None
+    table_Qg: np.ndarray = None
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def lag_roots(self):
+        return np.zeros(0) if self.rfa is None else self.rfa.lag_roots
+
+    @property
+    def has_gust(self):
+        return self.rfa_gust is not None
+
+
+@dataclass
+class Model:
+    """A parsed, validated model. Build with :func:`load_model`."""
+    source: str
+    name: str
+    description: str
+    parameters: dict
+    coordinates: list
+    aero: Aerodynamics
+    density: float
+    speeds: list
+    inputs: list
+    nonlinear_parameters: list
+    scheme: str
+    regions: list
+    nominal_region: int
+    outputs: list
+    limits: np.ndarray
+    content_hash: str
+    raw: dict = field(repr=False, default=None)
+
+    @property
+    def n(self):
+        return len(self.coordinates)
+
+    @property
+    def coordinate_names(self):
+        return [c.name for c in self.coordinates]
+
+    @property
+    def region_names(self):
+        return [r.name for r in self.regions]
+
+    @property
+    def grid_shape(self):
+        """Cells (switch) or nodes (interpolate) along each nonlinear parameter."""
+        extra = 1 if self.scheme == 'switch' else 0
+        return tuple(p.breakpoints.size + extra for p in self.nonlinear_parameters)
+
+    def with_parameters(self, **values):
+        """The same model with named parameters replaced (for sweeps)."""
+        for name in values:
+            if name not in self.parameters:
+                raise ModelError(f'unknown parameter {name!r}; the model has '
+                                 f'{sorted(self.parameters)}', self.source, 'parameters')
+        raw = dict(self.raw)
+        params = dict(raw.get('parameters') or {})
+        params.update({k: float(v) for k, v in values.items()})
+        raw['parameters'] = params
+        return model_from_dict(raw, self.source, base_dir=os.path.dirname(self.source))
+
+
+def load_model(path, parameters=None):
+    """Read and validate a model file.
+
+    Parameters
+    ----------
+    path : str
+        YAML model file.
+    parameters : dict, optional
+        Named parameters to override.
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    ModelError
+        Naming the file and the field, for anything malformed.
+    """
+    path = str(path)
+    try:
+        with open(path, 'rb') as f:
+            data = f.read()
+    except OSError as exc:
+        raise ModelError(f'cannot read the model file ({exc.strerror})', path) from None
+    try:
+        text = data.decode('utf-8')
+    except UnicodeDecodeError:
+        raise ModelError('not a text (UTF-8) YAML file', path) from None
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ModelError(f'YAML does not parse{where}: {getattr(exc, "problem", exc)}',
+                         path) from None
+    if raw is None:
+        raise ModelError('the file is empty', path)
+    if not isinstance(raw, dict):
+        raise ModelError(f'expected a mapping at the top level, got {type(raw).__name__}', path)
+    if parameters:
+        raw = dict(raw)
+        merged = dict(raw.get('parameters') or {})
+        merged.update(parameters)
+        raw['parameters'] = merged
+    return model_from_dict(raw, path, base_dir=os.path.dirname(os.path.abspath(path)))
+
+
+class _Reader:
+    """Field-by-field validation with messages that name the file and field."""
+
+    def __init__(self, source, names):
+        self.source = source
+        self.names = names
+
+    def fail(self, field, message):
+        raise ModelError(message, self.source, field)
+
+    def mapping(self, value, field, required=(), allowed=None):
+        if not isinstance(value, dict):
+            self.fail(field, f'expected a mapping, got {type(value).__name__}')
+        for key in required:
+            if key not in value:
+                self.fail(field, f'missing key {key!r}')
+        if allowed is not None:
+            unknown = sorted(set(map(str, value)) - set(allowed))
+            if unknown:
+                self.fail(field, f'unknown key(s) {unknown}; allowed: {sorted(allowed)}')
+        return value
+
+    def number(self, value, field, positive=False, nonnegative=False):
+        try:
+            x = evaluate(value, self.names)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            self.fail(field, str(exc))
+        if not np.isfinite(x):
+            self.fail(field, f'must be finite, got {x}')
+        if positive and not x > 0:
+            self.fail(field, f'must be > 0, got {x}')
+        if nonnegative and not x >= 0:
+            self.fail(field, f'must be >= 0, got {x}')
+        return x
+
+    def text(self, value, field):
+        if not isinstance(value, str) or not value.strip():
+            self.fail(field, f'expected a non-empty string, got {value!r}')
+        return value
+
+    def vector(self, value, field, length=None):
+        if not isinstance(value, (list, tuple)):
+            self.fail(field, f'expected a list of numbers, got {type(value).__name__}')
+        if length is not None and len(value) != length:
+            self.fail(field, f'has {len(value)} entries; expected {length}')
+        return np.array([self.number(v, f'{field}[{i}]') for i, v in enumerate(value)])
+
+    def matrix(self, value, field, n):
+        if not isinstance(value, (list, tuple)):
+            self.fail(field, f'expected a {n} x {n} matrix (list of rows), '
+                             f'got {type(value).__name__}')
+        if len(value) != n:
+            self.fail(field, f'has the wrong number of rows; expected {n} instead of '
+                             f'{len(value)}')
+        rows = []
+        for i, row in enumerate(value):
+            if not isinstance(row, (list, tuple)) or len(row) != n:
+                got = len(row) if isinstance(row, (list, tuple)) else type(row).__name__
+                self.fail(f'{field}[{i}]', f'row has {got} entries; expected {n}')
+            rows.append([self.number(v, f'{field}[{i}][{j}]') for j, v in enumerate(row)])
+        return np.array(rows)
+
+    def by_coordinate(self, value, field, names):
+        self.mapping(value, field)
+        out = np.zeros(len(names))
+        for key, v in value.items():
+            if key not in names:
+                self.fail(field, f'unknown coordinate {key!r}; coordinates are {names}')
+            out[names.index(key)] = self.number(v, f'{field}.{key}')
+        return out
+
+
+def _content_hash(raw, extra_bytes=b''):
+    canon = json.dumps(raw, sort_keys=True, default=str).encode()
+    return hashlib.sha256(canon + extra_bytes).hexdigest()[:16]
+
+
+def model_from_dict(raw, source='<model>', base_dir='.'):
+    """Validate a model given as a dict (the parsed YAML). See the module docstring."""
+    r = _Reader(source, {})
+    r.mapping(raw, 'top level', required=('coordinates', 'structure'), allowed=FORMAT_KEYS)
+    # named parameters, in order, each may use the earlier ones
+    params = {}
+    praw = raw.get('parameters') or {}
+    r.mapping(praw, 'parameters')
+    for key, value in praw.items():
+        if not isinstance(key, str) or not key.isidentifier():
+            r.fail('parameters', f'parameter name {key!r} is not an identifier')
+        params[key] = r.number(value, f'parameters.{key}')
+        r.names = params
+    # coordinates
+    craw = raw['coordinates']
+    if not isinstance(craw, list) or not craw:
+        r.fail('coordinates', 'expected a non-empty list of {name, unit}')
+    coords = []
+    for i, c in enumerate(craw):
+        r.mapping(c, f'coordinates[{i}]', required=('name',), allowed={'name', 'unit',
+                                                                         'description'})
+        name = r.text(c['name'], f'coordinates[{i}].name')
+        if name in [x.name for x in coords]:
+            r.fail(f'coordinates[{i}].name', f'duplicate coordinate {name!r}')
+        coords.append(Coordinate(name, str(c.get('unit', '')), str(c.get('description', ''))))
+    names = [c.name for c in coords]
+    n = len(names)
+    # structure
+    s = r.mapping(raw['structure'], 'structure', required=('M', 'K'), allowed={'M', 'B', 'K'})
+    M = r.matrix(s['M'], 'structure.M', n)
+    K = r.matrix(s['K'], 'structure.K', n)
+    B = r.matrix(s['B'], 'structure.B', n) if 'B' in s else np.zeros((n, n))
+    if not np.allclose(M, M.T, rtol=1e-9, atol=0):
+        r.fail('structure.M', 'mass matrix must be symmetric')
+    if np.any(np.linalg.eigvalsh(0.5 * (M + M.T)) <= 0):
+        r.fail('structure.M', 'mass matrix must be positive definite')
+    # flight condition
+    f = r.mapping(raw.get('flight') or {}, 'flight', allowed={'density', 'speed', 'speeds'})
+    density = r.number(f.get('density', 1.225), 'flight.density', positive=True)
+    if 'speeds' in f:
+        speeds = list(r.vector(f['speeds'], 'flight.speeds'))
+    elif 'speed' in f:
+        speeds = [r.number(f['speed'], 'flight.speed')]
+    else:
+        speeds = []
+    for i, u in enumerate(speeds):
+        if not u > 0:
+            r.fail(f'flight.speeds[{i}]', f'airspeed must be > 0 m/s, got {u}')
+    aero, aero_bytes = _aerodynamics(r, raw.get('aerodynamics') or {'type': 'none'}, names,
+                                     base_dir)
+    # external inputs
+    inputs = []
+    for i, inp in enumerate(raw.get('inputs') or []):
+        field_ = f'inputs[{i}]'
+        r.mapping(inp, field_, required=('name', 'force'), allowed={'name', 'unit', 'force'})
+        inputs.append(InputChannel(r.text(inp['name'], field_ + '.name'), str(inp.get('unit', '')),
+                                   r.by_coordinate(inp['force'], field_ + '.force', names)))
+    # nonlinear parameters and the grid
+    scheme = raw.get('scheme', 'switch')
+    if scheme not in ('switch', 'interpolate'):
+        r.fail('scheme', f"must be 'switch' or 'interpolate', got {scheme!r}")
+    nlps = []
+    nraw = raw.get('nonlinear_parameters') or []
+    if not isinstance(nraw, list):
+        r.fail('nonlinear_parameters', 'expected a list')
+    for i, p in enumerate(nraw):
+        field_ = f'nonlinear_parameters[{i}]'
+        r.mapping(p, field_, required=('name', 'breakpoints'),
+                  allowed={'name', 'unit', 'coefficients', 'rate_coefficients', 'breakpoints'})
+        coef = r.by_coordinate(p.get('coefficients') or {}, field_ + '.coefficients', names)
+        rate = r.by_coordinate(p.get('rate_coefficients') or {}, field_ + '.rate_coefficients',
+                               names)
+        if not np.any(coef) and not np.any(rate):
+            r.fail(field_ + '.coefficients', 'the parameter must depend on the state')
+        bps = r.vector(p['breakpoints'], field_ + '.breakpoints')
+        if bps.size == 0 or (scheme == 'interpolate' and bps.size < 2):
+            r.fail(field_ + '.breakpoints', 'needs at least one breakpoint '
+                                            '(two nodes for scheme: interpolate)')
+        if np.any(np.diff(bps) <= 0):
+            r.fail(field_ + '.breakpoints', f'must be strictly increasing, got {bps.tolist()}')
+        nlps.append(NonlinearParameter(r.text(p['name'], field_ + '.name'),
+                                       str(p.get('unit', '')), coef, rate, bps))
+    extra = 1 if scheme == 'switch' else 0
+    shape = tuple(p.breakpoints.size + extra for p in nlps)
+    n_cells = int(np.prod(shape)) if shape else 1
+    regions = _regions(r, raw.get('regions'), names, shape, n_cells, M, B, K)
+    nominal = raw.get('nominal_region', regions[0].name)
+    if nominal not in [x.name for x in regions]:
+        r.fail('nominal_region', f'unknown region {nominal!r}; regions are '
+                                 f'{[x.name for x in regions]}')
+    outputs = _outputs(r, raw.get('outputs'), coords)
+    limits = np.full(n, np.inf)
+    for key, v in (r.mapping(raw.get('limits') or {}, 'limits')).items():
+        if key not in names:
+            r.fail('limits', f'unknown coordinate {key!r}; coordinates are {names}')
+        limits[names.index(key)] = r.number(v, f'limits.{key}', positive=True)
+    return Model(source=source, name=str(raw.get('name', os.path.basename(source))),
+                 description=str(raw.get('description', '')), parameters=params,
+                 coordinates=coords, aero=aero, density=density, speeds=speeds, inputs=inputs,
+                 nonlinear_parameters=nlps, scheme=scheme, regions=regions,
+                 nominal_region=[x.name for x in regions].index(nominal), outputs=outputs,
+                 limits=limits, content_hash=_content_hash(raw, aero_bytes), raw=raw)
+
+
+def _regions(r, rraw, names, shape, n_cells, M, B, K):
+    n = len(names)
+    if rraw is None:
+        if n_cells != 1:
+            r.fail('regions', f'the grid of nonlinear parameters has {n_cells} cells; '
+                              'list one region for each')
+        return [Region('linear', (), M, B, K, np.zeros(n))]
+    if not isinstance(rraw, list):
+        r.fail('regions', 'expected a list of regions')
+    regions, seen = [None] * n_cells, {}
+    for i, reg in enumerate(rraw):
+        field_ = f'regions[{i}]'
+        r.mapping(reg, field_, required=('name',),
+                  allowed={'name', 'cell', 'M', 'B', 'K', 'offset_force'})
+        cell = reg.get('cell', [])
+        if not isinstance(cell, list) or len(cell) != len(shape) or not all(
+                isinstance(c, int) and not isinstance(c, bool) and 0 <= c < s
+                for c, s in zip(cell, shape)):
+            r.fail(field_ + '.cell', f'expected {len(shape)} cell indices within grid shape '
+                                     f'{list(shape)}, got {cell!r}')
+        flat = int(np.ravel_multi_index(tuple(cell), shape)) if shape else 0
+        if flat in seen:
+            r.fail(field_ + '.cell', f'cell {cell} is already region {seen[flat]!r}')
+        name = r.text(reg['name'], field_ + '.name')
+        seen[flat] = name
+        regions[flat] = Region(
+            name, tuple(cell),
+            r.matrix(reg['M'], field_ + '.M', n) if 'M' in reg else M,
+            r.matrix(reg['B'], field_ + '.B', n) if 'B' in reg else B,
+            r.matrix(reg['K'], field_ + '.K', n) if 'K' in reg else K,
+            r.by_coordinate(reg.get('offset_force') or {}, field_ + '.offset_force', names))
+    missing = [list(np.unravel_index(i, shape)) for i, x in enumerate(regions) if x is None]
+    if missing:
+        r.fail('regions', f'no region for cell(s) {missing} of the grid {list(shape)}')
+    if len({x.name for x in regions}) != len(regions):
+        r.fail('regions', 'region names must be unique')
+    return regions
+
+
+def _outputs(r, oraw, coords):
+    names = [c.name for c in coords]
+    if oraw is None:
+        return [Output(c.name, c.unit, 'displacement', np.eye(len(names))[i])
+                for i, c in enumerate(coords)]
+    if not isinstance(oraw, list) or not oraw:
+        r.fail('outputs', 'expected a non-empty list of outputs')
+    outs = []
+    for i, o in enumerate(oraw):
+        field_ = f'outputs[{i}]'
+        r.mapping(o, field_, required=('name', 'coefficients'),
+                  allowed={'name', 'unit', 'kind', 'coefficients'})
+        kind = o.get('kind', 'displacement')
+        if kind not in OUTPUT_KINDS:
+            r.fail(field_ + '.kind', f'must be one of {list(OUTPUT_KINDS)}, got {kind!r}')
+        outs.append(Output(r.text(o['name'], field_ + '.name'), str(o.get('unit', '')), kind,
+                           r.by_coordinate(o['coefficients'], field_ + '.coefficients', names)))
+    if len({o.name for o in outs}) != len(outs):
+        r.fail('outputs', 'output names must be unique')
+    return outs
+
+
+def _aerodynamics(r, a, names, base_dir):
+    from .rfa import default_lag_roots, roger_fit
+    r.mapping(a, 'aerodynamics', allowed={'type', 'semichord', 'elastic_axis', 'hinge', 'dofs',
+                                          'gust', 'rfa', 'file', 'reference_length'})
+    kind = a.get('type', 'none')
+    if kind == 'none':
+        return Aerodynamics('none', 1.0), b''
+    gust = bool(a.get('gust', False))
+    rfa_cfg = r.mapping(a.get('rfa') or {}, 'aerodynamics.rfa',
+                        allowed={'lag_roots', 'k_max', 'n_k'})
+    extra = b''
+    if kind == 'theodorsen':
+        from .theodorsen import AirfoilGeometry, airfoil_gaf
+        r.mapping(a, 'aerodynamics', required=('semichord', 'elastic_axis', 'dofs'))
+        b = r.number(a['semichord'], 'aerodynamics.semichord', positive=True)
+        ea = r.number(a['elastic_axis'], 'aerodynamics.elastic_axis')
+        hinge = r.number(a['hinge'], 'aerodynamics.hinge') if 'hinge' in a else None
+        try:
+            geom = AirfoilGeometry(b, ea, hinge)
+        except ValueError as exc:
+            r.fail('aerodynamics', str(exc))
+        dofs = r.mapping(a['dofs'], 'aerodynamics.dofs', allowed={'plunge', 'pitch', 'flap'})
+        which = {'plunge': 'h', 'pitch': 'alpha', 'flap': 'beta'}
+        theo = []
+        for coord in names:
+            hits = [which[k] for k, v in dofs.items() if v == coord]
+            theo.append(hits[0] if hits else None)
+        for key, v in dofs.items():
+            if v not in names:
+                r.fail(f'aerodynamics.dofs.{key}', f'unknown coordinate {v!r}; coordinates '
+                                                   f'are {names}')
+        if 'flap' in dofs and hinge is None:
+            r.fail('aerodynamics.hinge', 'a flap needs the hinge position c')
+        k_max = r.number(rfa_cfg.get('k_max', 3.0), 'aerodynamics.rfa.k_max', positive=True)
+        n_k = int(r.number(rfa_cfg.get('n_k', 61), 'aerodynamics.rfa.n_k', positive=True))
+        k = np.linspace(0.0, k_max, n_k)
+        present = [t for t in theo if t is not None]
+        Qs, Qgs = airfoil_gaf(k, geom, present)
+        # embed in the model's coordinates (coordinates without aerodynamics get zeros)
+        pos = [i for i, t in enumerate(theo) if t is not None]
+        Q = np.zeros((k.size, len(names), len(names)), complex)
+        Q[np.ix_(range(k.size), pos, pos)] = Qs
+        Qg = np.zeros((k.size, len(names), 1), complex)
+        Qg[:, pos, :] = Qgs
+        ref = b
+    elif kind == 'tabulated':
+        r.mapping(a, 'aerodynamics', required=('file', 'reference_length'))
+        ref = r.number(a['reference_length'], 'aerodynamics.reference_length', positive=True)
+        path = os.path.join(base_dir, r.text(a['file'], 'aerodynamics.file'))
+        k, Q, Qg, extra = _read_gaf_table(path, len(names))
+        k_max = float(k[-1])
+    else:
+        r.fail('aerodynamics.type', f"must be 'theodorsen', 'tabulated' or 'none', got {kind!r}")
+    if 'lag_roots' in rfa_cfg:
+        roots = r.vector(rfa_cfg['lag_roots'], 'aerodynamics.rfa.lag_roots')
+    else:
+        roots = default_lag_roots(k_max)
+    try:
+        rfa = roger_fit(k, Q, roots)
+        rfa_g = roger_fit(k, Qg, roots) if (gust and Qg is not None) else None
+    except ValueError as exc:
+        r.fail('aerodynamics.rfa', str(exc))
+    if gust and Qg is None:
+        r.fail('aerodynamics.gust', 'gust: true needs a gust column Qhg in the table')
+    return Aerodynamics(kind, ref, rfa, rfa_g, k, Q, Qg,
+                        {'lag_roots': list(map(float, roots)), 'k_max': float(k_max)}), extra
+
+
+def _read_gaf_table(path, n):
+    """Read a tabulated GAF file: .npz / .mat (keys k, Qhh, Qhg) or .yaml (real/imag lists)."""
+    ext = os.path.splitext(path)[1].lower()
+    try:
+        with open(path, 'rb') as f:
+            blob = f.read()
+    except OSError as exc:
+        raise ModelError(f'cannot read the aerodynamic table ({exc.strerror})', path) from None
+    try:
+        if ext == '.npz':
+            import io
+            with np.load(io.BytesIO(blob), allow_pickle=False) as z:
+                data = {key: z[key] for key in z.files}
+        elif ext == '.mat':
+            import io
+            from scipy.io import loadmat
+            data = loadmat(io.BytesIO(blob))
+        elif ext in ('.yaml', '.yml'):
+            y = yaml.safe_load(blob.decode('utf-8'))
+            if not isinstance(y, dict):
+                raise ValueError('expected a mapping with k, Qhh')
+            data = {'k': np.asarray(y.get('k'), float)}
+            for key in ('Qhh', 'Qhg'):
+                if key in y:
+                    data[key] = np.asarray(y[key]['real'], float) + 1j * np.asarray(
+                        y[key]['imag'], float)
+        else:
+            raise ValueError(f'unknown table format {ext!r}; use .npz, .mat or .yaml')
+    except ModelError:
+        raise
+    except Exception as exc:  # any parser failure on a user file is reported, not raised raw
+        raise ModelError(f'cannot read the aerodynamic table: {exc}', path) from None
+    for key in ('k', 'Qhh'):
+        if key not in data:
+            raise ModelError(f'missing array {key!r}', path, key)
+    k = np.asarray(data['k'], float).ravel()
+    Q = np.asarray(data['Qhh'], complex)
+    if Q.shape != (k.size, n, n):
+        raise ModelError(f'has shape {Q.shape} but should be ({k.size}, {n}, {n})', path, 'Qhh')
+    Qg = None
+    if 'Qhg' in data:
+        Qg = np.asarray(data['Qhg'], complex).reshape(k.size, n, -1)[:, :, :1]
+    for key, arr in (('k', k), ('Qhh', Q), ('Qhg', Qg)):
+        if arr is not None and not np.all(np.isfinite(arr)):
+            raise ModelError('contains NaN or Inf', path, key)
+    return k, Q, Qg, blob

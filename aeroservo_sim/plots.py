@@ -1,0 +1,156 @@
+"""Figures a person reads: labelled axes, SI units, degrees for angles."""
+import os
+
+import numpy as np
+
+__all__ = ['flutter_figure', 'parameter_sweep_figure', 'time_history_figure',
+           'response_sweep_figure', 'save']
+
+_ANGLE_UNITS = ('rad',)
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def save(fig, path):
+    """Save atomically: a failed write leaves no partial PNG behind."""
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    tmp = os.path.join(folder, '.' + os.path.basename(path) + '.tmp')
+    try:
+        fig.savefig(tmp, dpi=110, format='png')
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        _plt().close(fig)
+
+
+def _display(values, unit):
+    """Angles in degrees on plots; everything else as is."""
+    if unit == 'rad':
+        return np.degrees(values), 'deg'
+    if unit == 'rad/s':
+        return np.degrees(values), 'deg/s'
+    return values, unit
+
+
+def flutter_figure(results, path, title=''):
+    """Frequency and damping ratio vs airspeed for each region, flutter points marked."""
+    plt = _plt()
+    fig, (ax_f, ax_z) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
+    for i, res in enumerate(results):
+        c = colors[i % len(colors)]
+        ax_f.plot(res.speeds, res.frequency, '.', ms=2.5, color=c)
+        ax_z.plot(res.speeds, res.damping, '.', ms=2.5, color=c)
+        label = res.region if res.flutter_speed is None else \
+            f'{res.region}: U_F = {res.flutter_speed:.2f} m/s, {res.flutter_frequency:.2f} Hz'
+        ax_f.plot([], [], 'o', color=c, label=label)
+        if res.flutter_speed is not None:
+            ax_z.axvline(res.flutter_speed, color=c, ls='--', lw=0.8)
+    ax_f.set_ylabel('frequency [Hz]')
+    ax_f.legend(fontsize=8)
+    ax_z.axhline(0, color='k', lw=0.6)
+    ax_z.set_ylim(-0.3, 0.5)
+    ax_z.set_ylabel('damping ratio [-]')
+    ax_z.set_xlabel('airspeed U [m/s]')
+    ax_f.set_title(title or 'Linear flutter analysis of the sub-linear systems')
+    for ax in (ax_f, ax_z):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def parameter_sweep_figure(name, points, path, unit=''):
+    """Flutter speed and frequency vs a structural parameter (the seed's Fig. 6)."""
+    plt = _plt()
+    v = np.array([p['value'] for p in points])
+    u = np.array([np.nan if p['flutter_speed'] is None else p['flutter_speed'] for p in points])
+    f = np.array([np.nan if p['flutter_frequency'] is None else p['flutter_frequency']
+                  for p in points])
+    fig, (ax_u, ax_f) = plt.subplots(2, 1, figsize=(7, 6.5), sharex=True)
+    ax_u.plot(v, u, 'o-', ms=3)
+    ax_u.set_ylabel('flutter speed [m/s]')
+    ax_f.plot(v, f, 'o-', ms=3, color='C3')
+    ax_f.set_ylabel('flutter frequency [Hz]')
+    ax_f.set_xlabel(f'{name} [{unit}]' if unit else name)
+    ax_u.set_title(f'Linear flutter speed and frequency vs {name}')
+    for ax in (ax_u, ax_f):
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def time_history_figure(t, series, path, title='', regions=None):
+    """Stacked time histories; ``series`` is a list of (name, unit, values)."""
+    plt = _plt()
+    rows = len(series) + (1 if regions is not None else 0)
+    fig, axes = plt.subplots(rows, 1, figsize=(9, 1.9 * rows + 0.6), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, (name, unit, values) in zip(axes, series):
+        vals, u = _display(np.asarray(values), unit)
+        ax.plot(t, vals, lw=0.8)
+        ax.set_ylabel(f'{name} [{u}]' if u else name)
+        ax.grid(alpha=0.3)
+    if regions is not None:
+        ax = axes[-1]
+        ax.step(t, regions[0], where='post', lw=0.8, color='C2')
+        ax.set_yticks(range(len(regions[1])))
+        ax.set_yticklabels(regions[1], fontsize=7)
+        ax.set_ylabel('region')
+    axes[-1].set_xlabel('time t [s]')
+    axes[0].set_title(title)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def response_sweep_figure(rows, path, flutter_speed, experiment=None, coordinates=None,
+                          units=None):
+    """RMS amplitude and frequency vs U/U_F with the measured points (the seed's Fig. 7)."""
+    plt = _plt()
+    coordinates = coordinates or list(rows[0]['rms'])
+    units = units or {}
+    ratio = np.array([r['speed'] for r in rows]) / flutter_speed
+    fig, axes = plt.subplots(len(coordinates) + 1, 1, figsize=(8, 2.3 * (len(coordinates) + 1)),
+                             sharex=True)
+    markers = {'decay': 'v', 'periodic_lco': 's', 'chaotic': 'x', 'harmonic_lco': 'o',
+               'divergent': '^'}
+    for ax, name in zip(axes, coordinates):
+        unit = units.get(name, '')
+        vals = np.array([r['rms'][name] if r['regime'] != 'divergent' else np.nan
+                         for r in rows])
+        if unit == 'rad':
+            vals, shown = np.degrees(vals), 'deg'
+        elif unit == 'm':
+            vals, shown = vals * 100, 'cm'
+        else:
+            shown = unit
+        ax.plot(ratio, vals, '-', color='C0', lw=0.8, label='present (discrete state-space)')
+        for regime, m in markers.items():
+            sel = np.array([r['regime'] == regime for r in rows])
+            if sel.any():
+                ax.plot(ratio[sel], vals[sel], m, color='C0', ms=4, mfc='none')
+        if experiment and name in experiment:
+            ex, ey, eu = experiment[name]
+            ax.plot(ex, ey, 'D', color='C3', ms=4, label=f'experiment, Conner et al. 1997 [{eu}]')
+        ax.set_ylabel(f'RMS {name} [{shown}]')
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc='upper left')
+    ax = axes[-1]
+    freqs = np.array([r['frequency'] if r['regime'] != 'decay' else np.nan for r in rows])
+    for regime, m in markers.items():
+        sel = np.array([r['regime'] == regime for r in rows])
+        if sel.any():
+            ax.plot(ratio[sel], freqs[sel], m, ms=4, label=regime.replace('_', ' '))
+    ax.set_ylabel('frequency [Hz]')
+    ax.set_xlabel(f'U / U_F  (U_F = {flutter_speed:.2f} m/s)')
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3)
+    axes[0].set_title('RMS amplitude after transients vs airspeed')
+    fig.tight_layout()
+    save(fig, path)

@@ -1,0 +1,235 @@
+"""Offline time simulation of a model: initial conditions, disturbances, optional controller.
+
+The loop is the one the ROS graph runs in lockstep, so both give the same numbers:
+
+    y[k] = C_r x[k] + D_r u_pre[k] + y0_r    (u_pre: the previous control command held)
+    u_c[k] = controller.step(t[k], y[k])     (zero without a controller)
+    u[k] = [u_c[k] + pilot[k], gust[k]]
+    x[k+1] = step(x[k], u[k])                (switched discrete system)
+
+Disturbances (gusts, turbulence, pilot inputs) are known functions of time, so they are
+sampled at the middle of each step, ``t[k] + dt/2``: the held value is then the step's
+midpoint value, and a smooth disturbance costs only O(dt^2) error (sampling at ``t[k]``, the
+plain zero-order hold, would cost O(dt)). Controller commands are genuinely held (a digital
+controller with a zero-order hold), as in the ROS loop.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .database import RuntimeDatabase
+from .disturbances import PilotInput, input_history
+from .switched import SwitchedSystem
+from .statespace import static_trim
+
+__all__ = ['SimulationResult', 'Simulator', 'simulate', 'initial_state', 'one_cycle_flap']
+
+
+@dataclass
+class SimulationResult:
+    """Named time histories, as python-control's TimeResponseData: t, x, y, u, v, region."""
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    region: np.ndarray
+    states: list
+    outputs: list
+    inputs: list
+    parameters: list
+    regions: list
+    coordinates: list
+    speed: float
+    dt: float
+    switching: str
+    status: str = 'ok'
+    diverged_at: float = None
+    events: int = 0
+    meta: dict = field(default_factory=dict)
+
+    def coordinate(self, name):
+        """Time history of a generalized coordinate (or any state) by name."""
+        return self.x[:, self.states.index(name)]
+
+    @property
+    def steps(self):
+        return len(self.t) - 1
+
+
+def initial_state(model, states, values=None, trim_force=None, speed=None):
+    """Initial state from named values (coordinates or rates, e.g. ``alpha_dot``) and/or a
+    static aeroelastic trim solution for a generalized load ``trim_force`` at ``speed``."""
+    x0 = np.zeros(len(states))
+    if trim_force is not None:
+        xi, _ = static_trim(model, speed, trim_force)
+        x0[:model.n] = xi
+    for name, value in (values or {}).items():
+        if name not in states[:2 * model.n]:
+            raise ValueError(f'unknown initial condition {name!r}; use a coordinate or its '
+                             f'rate: {states[:2 * model.n]}')
+        if not np.isfinite(value):
+            raise ValueError(f'initial condition {name} must be finite, got {value}')
+        x0[states.index(name)] = float(value)
+    return x0
+
+
+def one_cycle_flap(model, amplitude, frequency=5.0, channel=None):
+    """The seed's initial disturbance: a one-cycle flap oscillation of ``amplitude`` [rad].
+
+    Realized as a one-cycle sine hinge moment on the flap input channel whose amplitude is the
+    nominal hinge stiffness times ``amplitude`` (so ``amplitude`` is the quasi-static flap
+    angle it would produce), at ``frequency`` [Hz].
+    """
+    if channel is None:
+        channel = model.inputs[0].name if model.inputs else None
+    if channel is None:
+        raise ValueError('the model has no input channel to apply a one-cycle flap oscillation')
+    f = next(i.force for i in model.inputs if i.name == channel)
+    K = model.regions[model.nominal_region].K
+    stiffness = float(f @ K @ f) / float(f @ f)
+    return PilotInput(channel, 'one_cycle', amplitude * stiffness, 0.0, frequency=frequency)
+
+
+class Simulator:
+    """A stepping engine bound to one airspeed; the ROS plant node uses this too.
+
+    Parameters
+    ----------
+    database : RuntimeDatabase
+    speed : float
+    switching : {'event', 'step'}
+    x0 : ndarray, optional
+    """
+
+    def __init__(self, database, speed, switching='event', x0=None):
+        self.database = database
+        self.model = database.model
+        self.switching = switching
+        self.set_speed(speed)
+        self.x0 = np.zeros(self.sub.n_states) if x0 is None else np.asarray(x0, float).copy()
+        self.reset()
+
+    def set_speed(self, speed):
+        """Switch to the sub-systems of another airspeed (built on demand); the state is kept."""
+        self.speed = float(speed)
+        self.sub = self.database.get(speed)
+        self.engine = SwitchedSystem(self.sub, self.switching)
+        self.n_control = len(self.model.inputs)
+        self._limits = self.model.limits
+        self._n = self.model.n
+        if hasattr(self, 'x'):
+            self.region = self.engine.region_of(self.x)
+
+    def reset(self, x0=None):
+        if x0 is not None:
+            self.x0 = np.asarray(x0, float).copy()
+        self.x = self.x0.copy()
+        self.k = 0
+        self.region = self.engine.region_of(self.x)
+        self.status = 'ok'
+
+    @property
+    def t(self):
+        return self.k * self.sub.dt
+
+    def outputs(self, u):
+        """Sensor outputs y for the current state with inputs u."""
+        s, r = self.sub, self.region
+        return s.C[r] @ self.x + s.D[r] @ u + s.y0[r]
+
+    def parameters(self):
+        """Nonlinear parameter values of the current state."""
+        return self.sub.Cv @ self.x
+
+    def step(self, u):
+        """Advance one step with inputs u held; returns the status ('ok' or 'diverged')."""
+        if self.status != 'ok':
+            return self.status
+        x1, r1 = self.engine.step(self.x, u, self.region)
+        # one dot product catches overflow, Inf and NaN (NaN compares False)
+        if not (x1 @ x1 < 1e24 and (np.abs(x1[:self._n]) <= self._limits).all()):
+            self.status = 'diverged'
+            return self.status
+        self.x, self.region = x1, r1
+        self.k += 1
+        return self.status
+
+
+def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
+             disturbances=None, controller=None, database=None, x0=None, trim_force=None):
+    """Simulate ``model`` at ``speed`` [m/s] for ``duration`` [s].
+
+    Parameters
+    ----------
+    model : Model
+    speed : float
+    duration : float
+    dt : float
+        Time step [s].
+    initial : dict, optional
+        Initial coordinates / rates by name, e.g. ``{'alpha': 0.035}`` [m, rad, per second].
+    switching : {'event', 'step'}
+    disturbances : list, optional
+        Gusts, turbulence and pilot inputs (see :mod:`aeroservo_sim.disturbances`).
+    controller : object, optional
+        ``reset()`` and ``step(t, y) -> u`` (one value per model input channel).
+    database : RuntimeDatabase, optional
+        Reuse a database (must have the same dt).
+    x0 : ndarray, optional
+        The full initial state (overrides ``initial``).
+    trim_force : array_like, optional
+        Start from the static aeroelastic trim under this generalized load.
+
+    Returns
+    -------
+    SimulationResult
+        Truncated at divergence, with ``status = 'diverged'`` (no overflow, no NaN).
+    """
+    if not duration > 0:
+        raise ValueError(f'duration must be > 0 s, got {duration}')
+    db = database if database is not None else RuntimeDatabase(model, dt, speeds=[speed])
+    if abs(db.dt - dt) > 1e-15:
+        raise ValueError(f'the database was built for dt = {db.dt}, not {dt}')
+    sim = Simulator(db, speed, switching)
+    states = sim.sub.states
+    if x0 is None:
+        x0 = initial_state(model, states, initial, trim_force, speed)
+    sim.reset(x0)
+    nsteps = int(round(duration / dt))
+    t = np.arange(nsteps + 1) * dt
+    U = input_history(model, disturbances, t + 0.5 * dt, sim.sub.inputs)
+    nc = sim.n_control
+    X = np.empty((nsteps + 1, len(states)))
+    Y = np.empty((nsteps + 1, len(sim.sub.outputs)))
+    R = np.empty(nsteps + 1, dtype=np.int64)
+    X[0], R[0] = sim.x, sim.region
+    if controller is not None:
+        controller.reset()
+    u_ctrl = np.zeros(nc)
+    last = nsteps
+    for k in range(nsteps + 1):
+        u = U[k].copy()
+        u[:nc] += u_ctrl
+        y = sim.outputs(u)
+        Y[k] = y
+        if k == nsteps:
+            break
+        if controller is not None:
+            u_ctrl = np.asarray(controller.step(t[k], y), float).reshape(nc)
+            u = U[k].copy()
+            u[:nc] += u_ctrl
+            U[k] = u
+        if sim.step(u) != 'ok':
+            last = k
+            break
+        X[k + 1], R[k + 1] = sim.x, sim.region
+    keep = last + 1
+    return SimulationResult(
+        t=t[:keep], x=X[:keep], y=Y[:keep], u=U[:keep], v=X[:keep] @ sim.sub.Cv.T,
+        region=R[:keep], states=states, outputs=sim.sub.outputs, inputs=sim.sub.inputs,
+        parameters=[p.name for p in model.nonlinear_parameters], regions=model.region_names,
+        coordinates=model.coordinate_names, speed=float(speed), dt=float(dt),
+        switching=switching, status=sim.status,
+        diverged_at=(float(t[last]) if sim.status == 'diverged' else None),
+        events=sim.engine.events)

@@ -1,0 +1,218 @@
+"""Continuous state-space of each sub-linear system (Chen & Sulaeman eq. 2-4).
+
+With Roger's approximation ``Q(p) = A0 + A1 p + A2 p^2 + sum_j A_{3+j} p/(p + gamma_j)``, the
+equations of motion of region r at airspeed U, ``q = rho U^2 / 2``,
+
+    M_r xi'' + B_r xi' + K_r xi = q Q(p) xi + q Q_g(p) w_g/U + F u_f + f0_r
+
+become ``x' = A x + B u + c`` with the states
+
+    x = [xi, xi', x_1 ... x_nlag, g_1 ... g_nlag]
+
+where the aerodynamic lag states obey ``x_j' = xi' - (gamma_j U / b) x_j`` (n each) and, with
+a gust column, ``g_j' = w_g'/U - (gamma_j U / b) g_j`` (one each). The inputs are
+``u = [u_f (external forces), w_g, w_g', w_g'']`` and the affine term c carries the region's
+offset force (e.g. the freeplay offset moment). Outputs ``y = C x + D u + y0``.
+
+References
+----------
+M. Karpel, "Design for Active Flutter Suppression and Gust Alleviation Using State-Space
+Aeroelastic Modeling", J. Aircraft 19(3), 1982.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ['ContinuousSystem', 'aeroelastic_system', 'state_names', 'input_names',
+           'parameter_rows', 'static_trim']
+
+
+@dataclass
+class ContinuousSystem:
+    """``x' = A x + B u + c``, ``y = C x + D u + y0``, and the nonlinear parameters
+    ``v = Cv x``."""
+    A: np.ndarray
+    B: np.ndarray
+    c: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    y0: np.ndarray
+    Cv: np.ndarray
+    states: list
+    inputs: list
+    outputs: list
+    speed: float
+    region: str
+
+
+def state_names(model):
+    """Names of the states, in order (coordinates, rates, lag states, gust lag states)."""
+    names = list(model.coordinate_names)
+    out = names + [f'{q}_dot' for q in names]
+    for j in range(model.aero.lag_roots.size):
+        out += [f'lag{j}_{q}' for q in names]
+    if model.aero.has_gust:
+        out += [f'lag{j}_gust' for j in range(model.aero.lag_roots.size)]
+    return out
+
+
+def input_names(model):
+    """Names of the inputs: external forces, then gust velocity and its two derivatives."""
+    names = [i.name for i in model.inputs]
+    if model.aero.has_gust:
+        names += ['gust_velocity', 'gust_velocity_dot', 'gust_velocity_ddot']
+    return names
+
+
+def parameter_rows(model):
+    """Rows ``Cv`` (n_params x n_states) giving the nonlinear parameters from the state."""
+    ns = len(state_names(model))
+    n = model.n
+    Cv = np.zeros((len(model.nonlinear_parameters), ns))
+    for i, p in enumerate(model.nonlinear_parameters):
+        Cv[i, :n] = p.coefficients
+        Cv[i, n:2 * n] = p.rate_coefficients
+    return Cv
+
+
+def _aero_terms(model, speed):
+    n = model.n
+    aero = model.aero
+    nl = aero.lag_roots.size
+    if aero.rfa is None:
+        zero = np.zeros((n, n))
+        return zero, zero, zero, np.zeros((0, n, n)), None
+    q = 0.5 * model.density * speed ** 2
+    b = aero.reference_length
+    A = aero.rfa.A
+    lag = q * A[3:3 + nl]
+    return q * A[0], q * (b / speed) * A[1], q * (b / speed) ** 2 * A[2], lag, q
+
+
+def aeroelastic_system(model, speed, region):
+    """Assemble the continuous state-space of one sub-linear system.
+
+    Parameters
+    ----------
+    model : Model
+    speed : float
+        Airspeed U [m/s], > 0.
+    region : int or str
+        Region index or name.
+
+    Returns
+    -------
+    ContinuousSystem
+    """
+    if not speed > 0:
+        raise ValueError(f'airspeed must be > 0 m/s, got {speed}')
+    ridx = model.region_names.index(region) if isinstance(region, str) else int(region)
+    reg = model.regions[ridx]
+    n = model.n
+    aero = model.aero
+    roots = aero.lag_roots
+    nl = roots.size
+    gust = aero.has_gust
+    b = aero.reference_length
+    Qs, Qd, Qm, Qlag, q = _aero_terms(model, speed)
+    Mbar = reg.M - Qm
+    Bbar = reg.B - Qd
+    Kbar = reg.K - Qs
+    Minv = np.linalg.inv(Mbar)
+    ns = 2 * n + nl * n + (nl if gust else 0)
+    nf = len(model.inputs)
+    nu = nf + (3 if gust else 0)
+    A = np.zeros((ns, ns))
+    Bm = np.zeros((ns, nu))
+    c = np.zeros(ns)
+    A[:n, n:2 * n] = np.eye(n)
+    # accelerations: Minv (-Kbar xi - Bbar xi' + sum lag + gust + forces + offset)
+    acc = np.zeros((n, ns))
+    acc[:, :n] = -Minv @ Kbar
+    acc[:, n:2 * n] = -Minv @ Bbar
+    for j in range(nl):
+        acc[:, 2 * n + j * n:2 * n + (j + 1) * n] = Minv @ Qlag[j]
+    acc_u = np.zeros((n, nu))
+    for i, inp in enumerate(model.inputs):
+        acc_u[:, i] = Minv @ inp.force
+    if gust:
+        G = aero.rfa_gust.A[:, :, 0]           # (3 + nl, n)
+        gq = q / speed                          # force per unit w_g (m/s)
+        acc_u[:, nf] = Minv @ (gq * G[0])
+        acc_u[:, nf + 1] = Minv @ (gq * (b / speed) * G[1])
+        acc_u[:, nf + 2] = Minv @ (gq * (b / speed) ** 2 * G[2])
+        g0 = 2 * n + nl * n
+        for j in range(nl):
+            acc[:, g0 + j] = Minv @ (q * G[3 + j])
+    A[n:2 * n] = acc
+    Bm[n:2 * n] = acc_u
+    c[n:2 * n] = Minv @ reg.offset_force
+    for j in range(nl):
+        rows = slice(2 * n + j * n, 2 * n + (j + 1) * n)
+        A[rows, n:2 * n] = np.eye(n)
+        A[rows, rows] = -roots[j] * speed / b * np.eye(n)
+        if gust:
+            g = 2 * n + nl * n + j
+            A[g, g] = -roots[j] * speed / b
+            Bm[g, nf + 1] = 1.0 / speed
+    C, D, y0 = _outputs(model, reg, acc, acc_u, Minv @ reg.offset_force, ns, nu)
+    return ContinuousSystem(A, Bm, c, C, D, y0, parameter_rows(model), state_names(model),
+                            input_names(model), [o.name for o in model.outputs], float(speed),
+                            reg.name)
+
+
+def _outputs(model, reg, acc, acc_u, acc_c, ns, nu):
+    n = model.n
+    no = len(model.outputs)
+    C = np.zeros((no, ns))
+    D = np.zeros((no, nu))
+    y0 = np.zeros(no)
+    for i, o in enumerate(model.outputs):
+        w = o.coefficients
+        if o.kind == 'displacement':
+            C[i, :n] = w
+        elif o.kind == 'velocity':
+            C[i, n:2 * n] = w
+        elif o.kind == 'acceleration':
+            C[i] = w @ acc
+            D[i] = w @ acc_u
+            y0[i] = w @ acc_c
+        else:  # load: elastic restoring force of the region, by modal superposition
+            C[i, :n] = w @ reg.K
+            y0[i] = -w @ reg.offset_force
+    return C, D, y0
+
+
+def static_trim(model, speed, force=None, region=None):
+    """Static aeroelastic solution ``(K_r - q A0) xi = F + f0_r`` consistent with its region.
+
+    Parameters
+    ----------
+    model : Model
+    speed : float
+    force : array_like (n,), optional
+        Static generalized load (e.g. gravity, trim); zero by default.
+    region : int, optional
+        Force a region instead of searching for the consistent one.
+
+    Returns
+    -------
+    xi : ndarray (n,)
+    region : int
+
+    Raises
+    ------
+    ValueError
+        If no region's solution lies inside that region (e.g. beyond divergence).
+    """
+    force = np.zeros(model.n) if force is None else np.asarray(force, float)
+    Qs = _aero_terms(model, speed)[0]
+    Cv = parameter_rows(model)[:, :model.n]
+    candidates = range(len(model.regions)) if region is None else [region]
+    from .switched import locate_region
+    for r in candidates:
+        reg = model.regions[r]
+        xi = np.linalg.solve(reg.K - Qs, force + reg.offset_force)
+        if region is not None or locate_region(model, Cv @ xi) == r:
+            return xi, r
+    raise ValueError(f'no static aeroelastic solution at {speed} m/s lies in its own region')

@@ -1,0 +1,91 @@
+"""Airspeed sweeps of the nonlinear response (the seed's Fig. 7), spread over the cores."""
+import csv
+import os
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+from .analysis import summarize
+from .database import RuntimeDatabase
+from .simulate import one_cycle_flap, simulate
+
+__all__ = ['response_sweep', 'experiment_rms', 'EXPERIMENT_CSV']
+
+EXPERIMENT_CSV = os.path.join(os.path.dirname(__file__), 'data', 'conner1997_experiment_rms.csv')
+
+
+def _one_case(args):
+    model, speed, duration, dt, amplitude, frequency, switching, initial = args
+    dist = [one_cycle_flap(model, amplitude, frequency)] if amplitude else []
+    db = RuntimeDatabase(model, dt, speeds=[speed])
+    result = simulate(model, speed, duration, dt, initial=initial, switching=switching,
+                      disturbances=dist, database=db)
+    row = summarize(result).as_dict()
+    row['speed'] = float(speed)
+    return row
+
+
+def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, frequency=3.0,
+                   switching='event', initial=None, processes=None, progress=None):
+    """Simulate at each airspeed and summarize (regime, RMS, frequency).
+
+    Parameters
+    ----------
+    model : Model
+    speeds : array_like
+        Airspeeds [m/s].
+    duration, dt : float
+        Simulated time and step [s].
+    one_cycle : float
+        Amplitude [rad] of the one-cycle flap oscillation that starts each run (0: none).
+    frequency : float
+        Its frequency [Hz].
+    switching : {'event', 'step'}
+    initial : dict, optional
+        Initial coordinates by name.
+    processes : int, optional
+        Worker processes (default: all cores).
+    progress : callable, optional
+        ``progress(done, total)`` after each case.
+
+    Returns
+    -------
+    list of dict
+        One summary per speed, in the order given, with key ``speed`` added.
+    """
+    speeds = [float(u) for u in speeds]
+    jobs = [(model, u, duration, dt, one_cycle, frequency, switching, initial) for u in speeds]
+    processes = processes or os.cpu_count() or 1
+    rows = []
+    if processes == 1 or len(jobs) == 1:
+        for i, job in enumerate(jobs):
+            rows.append(_one_case(job))
+            if progress:
+                progress(i + 1, len(jobs))
+        return rows
+    with ProcessPoolExecutor(max_workers=processes) as pool:
+        for i, row in enumerate(pool.map(_one_case, jobs)):
+            rows.append(row)
+            if progress:
+                progress(i + 1, len(jobs))
+    return rows
+
+
+def experiment_rms(path=EXPERIMENT_CSV):
+    """Digitized wind-tunnel RMS amplitudes (Conner et al. 1997).
+
+    Returns
+    -------
+    dict
+        ``{dof: (u_over_uf array, rms array, unit)}`` with h in cm and angles in degrees.
+    """
+    out = {}
+    with open(path, newline='') as f:
+        rows = [line for line in f if not line.startswith('#')]
+    for row in csv.DictReader(rows):
+        dof = row['dof']
+        xs, ys, unit = out.get(dof, ([], [], row['unit']))
+        xs.append(float(row['u_over_uf']))
+        ys.append(float(row['rms']))
+        out[dof] = (xs, ys, unit)
+    return {k: (np.array(x), np.array(y), u) for k, (x, y, u) in out.items()}

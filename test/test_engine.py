@@ -1,0 +1,153 @@
+"""Discretization, run-time database and the switched time integration."""
+import os
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.signal import cont2discrete
+
+from aeroservo_sim.database import RuntimeDatabase, build_subsystems
+from aeroservo_sim.discretize import zoh
+from aeroservo_sim.errors import DatabaseError
+from aeroservo_sim.model import load_model, model_from_dict
+from aeroservo_sim.reference import convergence_study, observed_order, reference_solution
+from aeroservo_sim.simulate import simulate
+from aeroservo_sim.switched import SwitchedSystem
+from aeroservo_sim.disturbances import OneMinusCosineGust
+
+from conftest import DATA
+
+
+def test_zoh_matches_scipy_cont2discrete():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(5, 5)) - 3 * np.eye(5)
+    B = rng.normal(size=(5, 2))
+    c = rng.normal(size=5)
+    Ad, Bd, cd = zoh(A, B, c, 0.01)
+    ref = cont2discrete((A, np.column_stack([B, c]), np.eye(5), np.zeros((5, 3))), 0.01)
+    np.testing.assert_allclose(Ad, ref[0], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(np.column_stack([Bd, cd]), ref[1], rtol=1e-12, atol=1e-14)
+
+
+def test_zoh_step_invariance(conner):
+    # The discrete system reproduces the continuous step response exactly at the samples.
+    sub = build_subsystems(conner, 17.447, 1e-3)
+    r = 2
+    u = np.zeros(sub.n_inputs)
+    u[0] = 0.1                                     # a step in hinge moment
+    x = np.zeros(sub.n_states)
+    for _ in range(50):
+        x = sub.Ad[r] @ x + sub.Bd[r] @ u + sub.cd[r]
+    sol = solve_ivp(lambda t, y: sub.A[r] @ y + sub.B[r] @ u + sub.c[r], (0, 0.05),
+                    np.zeros(sub.n_states), method='DOP853', rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(x, sol.y[:, -1], rtol=1e-8, atol=1e-12)
+
+
+def test_database_round_trip_and_mismatch(conner, tmp_path):
+    path = str(tmp_path / 'db.npz')
+    db = RuntimeDatabase.open(path, conner, 1e-3)
+    assert os.path.exists(path)
+    again = RuntimeDatabase.load(path, conner, 1e-3, strict=True)
+    assert again.build_seconds == 0.0               # nothing recomputed
+    assert again.speeds == db.speeds
+    for u in db.speeds:
+        np.testing.assert_array_equal(again.get(u).Ad, db.get(u).Ad)
+    # another dt, or a changed model, is refused in strict mode and rebuilt otherwise
+    with pytest.raises(DatabaseError, match='dt'):
+        RuntimeDatabase.load(path, conner, 2e-3, strict=True)
+    stiffer = conner.with_parameters(K_beta=4.5)
+    with pytest.raises(DatabaseError, match='model_hash'):
+        RuntimeDatabase.load(path, stiffer, 1e-3, strict=True)
+    rebuilt = RuntimeDatabase.load(path, stiffer, 1e-3)
+    assert rebuilt.build_seconds > 0
+    assert not np.allclose(rebuilt.get(17.447).Ad[2], db.get(17.447).Ad[2])
+    # a missing airspeed is built on demand
+    assert again.get(12.0).speed == 12.0
+
+
+def test_database_rejects_garbage(conner, tmp_path):
+    bad = tmp_path / 'bad.npz'
+    bad.write_bytes(b'\x00\x01 not a database')
+    with pytest.raises(DatabaseError, match='bad.npz'):
+        RuntimeDatabase.load(str(bad), conner, 1e-3, strict=True)
+
+
+def test_state_is_continuous_across_a_switch(conner):
+    # Property: switching changes the vector field, never the state. Integrating the event
+    # step in two halves (stopping near the crossing) gives the same state as one step.
+    sub = build_subsystems(conner, 17.447, 1e-3)
+    eng = SwitchedSystem(sub, 'event')
+    x = np.zeros(sub.n_states)
+    x[2] = np.radians(2.12) - 1e-4                  # just inside the band, moving out
+    x[5] = 1.0
+    u = np.zeros(sub.n_inputs)
+    x1, r1 = eng.step(x, u)
+    assert eng.events == 1 and r1 == 2
+    ref, _ = reference_solution(sub, x, np.array([0.0, 1e-3]))
+    np.testing.assert_allclose(x1, ref[-1], rtol=1e-9, atol=1e-12)
+
+
+def test_unforced_event_switching_is_exact(conner):
+    # Event location on the exact sub-system solution leaves no switching error: the
+    # discrete result equals the tight-tolerance solve_ivp reference to its own tolerance.
+    sub = build_subsystems(conner, 17.447, 2e-3)
+    x0 = np.zeros(sub.n_states)
+    x0[2] = 0.05
+    t = np.arange(0, 0.5 + 1e-12, 0.01)
+    ref, n_events = reference_solution(sub, x0, t)
+    assert n_events >= 10
+    eng = SwitchedSystem(sub, 'event')
+    x, r, err = x0.copy(), None, 0.0
+    for k in range(1, 251):
+        x, r = eng.step(x, np.zeros(sub.n_inputs), r)
+        if k % 5 == 0:
+            err = max(err, np.abs(x[:3] - ref[k // 5, :3]).max())
+    assert err / np.abs(ref[:, :3]).max() < 1e-9
+
+
+def test_convergence_event_second_order_step_first_order():
+    # A preloaded freeplay makes the hinge moment jump at the band edges. Switching at step
+    # boundaries then errs by O(dt) per crossing; locating the crossing leaves only the O(dt^2)
+    # error of holding the gust over each step (at its midpoint). Reference: solve_ivp DOP853,
+    # rtol 1e-12, with events.
+    model = load_model(os.path.join(DATA, 'conner_preload.yaml'))
+    dts = [0.002, 0.001, 0.0005, 0.00025]
+    gust = OneMinusCosineGust(2.0, 6.35, 17.447, 0.05)
+    res = convergence_study(model, 17.447, dts, 0.3, disturbances=[gust])
+    assert res['events'] >= 3
+    p_step = observed_order(dts, res['step'])
+    p_event = observed_order(dts, res['event'])
+    assert 0.8 < p_step < 1.4, res
+    assert 1.8 < p_event < 2.3, res
+    assert all(e < s for e, s in zip(res['event'], res['step']))
+
+
+def _cubic_spring_model(nodes):
+    # 1-DOF oscillator with a hardening spring k (1 + eps x^2) x, as secant stiffness on nodes
+    k, eps, m, c = 100.0, 50.0, 1.0, 0.5
+    return model_from_dict({
+        'coordinates': [{'name': 'x', 'unit': 'm'}],
+        'structure': {'M': [[m]], 'B': [[c]], 'K': [[k]]},
+        'scheme': 'interpolate',
+        'nonlinear_parameters': [{'name': 'x', 'coefficients': {'x': 1},
+                                  'breakpoints': list(nodes)}],
+        'regions': [{'name': f'n{i}', 'cell': [i], 'K': [[k * (1 + eps * v * v)]]}
+                    for i, v in enumerate(nodes)],
+    }), (k, eps, m, c)
+
+
+def test_interpolated_matrices_converge_to_smooth_nonlinearity():
+    # Chen & Sulaeman's interpolation through the stored matrices: finer nodes -> the exact
+    # response of the smooth nonlinear system.
+    x0, T, dt = 0.2, 2.0, 1e-4
+    errors = []
+    for count in (5, 9, 17):
+        model, (k, eps, m, c) = _cubic_spring_model(np.linspace(-0.25, 0.25, count))
+        ref = solve_ivp(lambda t, y: [y[1], -(c * y[1] + k * (1 + eps * y[0] ** 2) * y[0]) / m],
+                        (0, T), [x0, 0.0], rtol=1e-11, atol=1e-13, dense_output=True)
+        res = simulate(model, 1.0, T, dt, initial={'x': x0})
+        errors.append(np.abs(res.coordinate('x') - ref.sol(res.t)[0]).max())
+    # linear interpolation of the secant stiffness: error ~ (node spacing)^2, so each halving
+    # of the spacing should cut the error by about 4
+    assert errors[0] > 2.5 * errors[1] > 2.5 * 2.5 * errors[2], errors
+    assert errors[2] < 0.06 * x0, errors
