@@ -59,7 +59,7 @@ def flutter_point(model, region, speeds, gain=None):
     speed, frequency, kind : float or None, float or None, str
     """
     g = _growth(model, region, gain)
-    prev_u, prev_g = None, None
+    prev_u = None
     for u in speeds:
         gu = g(u)
         if gu > 0:
@@ -72,7 +72,7 @@ def flutter_point(model, region, speeds, gain=None):
             if abs(crit.imag) < _OSC:
                 return ucrit, 0.0, 'divergence'
             return ucrit, float(abs(crit.imag) / (2 * np.pi)), 'flutter'
-        prev_u, prev_g = u, gu
+        prev_u = u
     return None, None, 'none'
 
 

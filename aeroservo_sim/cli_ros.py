@@ -1,0 +1,110 @@
+"""The ROS side of the command line: ``run`` (the node graph), ``analyze`` and ``demo``."""
+import json
+import os
+import sys
+
+from .errors import InputError
+
+__all__ = ['register', 'cmd_run']
+
+
+def register(sub):
+    from .cli import positive_float, nonnegative_float
+    r = sub.add_parser('run', help='start plant, controller and disturbance nodes '
+                                   '(separate processes) and wait for the end')
+    r.add_argument('--mode', choices=('realtime', 'lockstep', 'freerun'), default='lockstep')
+    r.add_argument('--duration', type=positive_float, default=10.0, metavar='SIM_SECONDS',
+                   help='sim time to run [s] (10)')
+    r.add_argument('--speed', type=positive_float, default=None, metavar='U',
+                   help='airspeed [m/s] (default: the params file, else 17.447)')
+    r.add_argument('--params', metavar='FILE', help='ros__parameters YAML for the nodes')
+    r.add_argument('--model', metavar='FILE', help='model file for the plant')
+    r.add_argument('--controller', metavar='SPEC',
+                   help="'zero', a controller YAML file, or 'module:Class'")
+    r.add_argument('--initial', action='append', metavar='NAME=VALUE',
+                   help='initial coordinate or rate [m, rad]')
+    r.add_argument('--gust', type=nonnegative_float, default=None, metavar='W0',
+                   help='fire a 1-cosine gust of W0 m/s at t = 1 s')
+    r.add_argument('--record', metavar='DIR', help='record a rosbag2 to DIR')
+    r.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
+                   help='bag storage format (mcap)')
+    r.add_argument('--log-dir', metavar='DIR', help='write each node log to DIR')
+    r.add_argument('--json', action='store_true', help='print the final status as JSON')
+    r.set_defaults(func=cmd_run)
+
+
+def _overrides(args):
+    plant = {'mode': args.mode, 'duration': float(args.duration), 'start_paused': True}
+    ctrl = {'mode': args.mode}
+    dist = {}
+    if args.speed is not None:
+        plant['speed'] = dist['speed'] = float(args.speed)
+    if args.model:
+        if not os.path.isfile(args.model):
+            raise InputError('no such model file', args.model)
+        plant['model'] = os.path.abspath(args.model)
+    if args.controller:
+        ctrl['controller'] = args.controller
+    if args.initial:
+        plant['initial'] = list(args.initial)
+    if args.gust:
+        dist['gust_amplitude'] = float(args.gust)
+    if args.mode != 'realtime':
+        ctrl['use_sim_time'] = True
+        dist['use_sim_time'] = True
+    return {'plant_node': plant, 'controller_node': ctrl, 'disturbance_node': dist}
+
+
+def cmd_run(args):
+    from .graph import Graph, StatusWatcher, wait_for_run
+    if args.params and not os.path.isfile(args.params):
+        raise InputError('no such parameter file', args.params)
+    if args.controller and args.controller.endswith(('.yaml', '.yml')) \
+            and not os.path.isfile(args.controller):
+        raise InputError('no such controller file', args.controller)
+    overrides = _overrides(args)
+    nodes = ['plant_node', 'controller_node', 'disturbance_node']
+    if args.mode == 'freerun':
+        nodes.remove('controller_node')
+    if args.record:
+        if os.path.exists(args.record):
+            raise InputError('the bag folder exists already; choose a new one', args.record)
+        nodes.append('recorder_node')
+        overrides['recorder_node'] = {'output': os.path.abspath(args.record),
+                                      'storage': args.storage, 'use_sim_time': True,
+                                      'run_parameters': json.dumps(overrides['plant_node'])}
+    graph = Graph(overrides, args.params, nodes, log_dir=args.log_dir)
+    watcher = StatusWatcher()
+    quiet = args.json
+
+    def progress(status):
+        if not quiet:
+            sys.stderr.write(f'\rt = {status["sim_time"]:8.3f} / {args.duration:g} s sim, '
+                             f'{status["steps"]} steps, {status["state"]}, '
+                             f'region {status["region"]}   ')
+            sys.stderr.flush()
+
+    graph.start()
+    try:
+        status, why = wait_for_run(graph, watcher, args.duration, progress)
+    except KeyboardInterrupt:
+        status, why = watcher.latest, 'interrupted'
+    finally:
+        codes = graph.stop(first='plant_node')
+        watcher.close()
+    if not quiet:
+        sys.stderr.write('\n')
+    summary = {'reason': why, 'status': status, 'exit_codes': codes,
+               'record': os.path.abspath(args.record) if args.record else None}
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f'run ended: {why}')
+        if status:
+            print(f'  {status["steps"]} steps, sim time {status["sim_time"]:.3f} s, '
+                  f'state {status["state"]}, rejected {status["rejected"]}, '
+                  f'timeouts {status["timeouts"]}')
+        if args.record:
+            print(f'  bag: {args.record}')
+    bad = status is None or why in ('interrupted',) or why.startswith('no status')
+    return 1 if bad and why != 'interrupted' else (130 if why == 'interrupted' else 0)

@@ -1,0 +1,445 @@
+"""plant_node: steps the switched discrete aeroservoelastic system and publishes its outputs.
+
+Modes (parameter ``mode``, fixed at start):
+
+``realtime``
+    A wall-clock timer at 1/dt. The latest actuator command is held; overruns and period
+    jitter are measured and reported in the status.
+``lockstep``
+    Each step waits for the controller's command for that step: the plant publishes the
+    sensors of step k, the controller answers, the plant steps. Deterministic, as fast as the
+    loop allows, and on sim time (``/clock`` is published).
+``freerun``
+    No controller; steps as fast as possible (in batches), publishing every step and ``/clock``.
+
+See the README for topics, parameters and services.
+"""
+import json
+import os
+import time
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, Int32, String
+from std_srvs.srv import SetBool, Trigger
+
+from ..database import RuntimeDatabase
+from ..errors import InputError
+from ..model import load_model
+from ..simulate import Simulator, initial_state
+from . import qos
+from .rosutil import array_from_msg, declare, make_array, run_node, sim_time_msg
+
+__all__ = ['PlantNode', 'main', 'MODES']
+
+MODES = ('realtime', 'lockstep', 'freerun')
+_FREERUN_BATCH = 200
+
+
+def _default_model():
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = get_package_share_directory('aeroservo_sim')
+        path = os.path.join(share, 'config', 'models', 'conner_freeplay.yaml')
+        if os.path.exists(path):
+            return path
+    except Exception:  # no ament index outside a ROS 2 install: use the source tree
+        pass
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    return os.path.join(here, 'config', 'models', 'conner_freeplay.yaml')
+
+
+class PlantNode(Node):
+    """The plant: core :class:`~aeroservo_sim.simulate.Simulator` behind ROS topics."""
+
+    def __init__(self, **kwargs):
+        super().__init__('plant_node', **kwargs)
+        # -- parameters ---------------------------------------------------------------------
+        p = {}
+        p['model'] = declare(self, 'model', '', 'model file (YAML); empty: the shipped '
+                             'conner_freeplay.yaml', read_only=True) or _default_model()
+        p['database'] = declare(self, 'database', '',
+                                'run-time database file (.npz); built if missing or stale; '
+                                'empty: next to the cache folder ~/.cache/aeroservo_sim',
+                                read_only=True)
+        p['dt'] = declare(self, 'dt', 0.001, 'time step [s]', read_only=True,
+                          range=(1e-5, 0.1))
+        p['speed'] = declare(self, 'speed', 17.447,
+                             'airspeed [m/s]; may change at run time (database switched)',
+                             range=(0.1, 500.0))
+        p['mode'] = declare(self, 'mode', 'lockstep', 'realtime | lockstep | freerun',
+                            read_only=True)
+        p['switching'] = declare(self, 'switching', 'event', 'region switching: event | step',
+                                 read_only=True)
+        p['initial'] = declare(self, 'initial', ['alpha=0.01'],
+                               'initial coordinates/rates as NAME=VALUE [m, rad, per s]',
+                               read_only=True)
+        p['duration'] = declare(self, 'duration', 0.0,
+                                'stop after this sim time [s] and exit; 0: run until stopped',
+                                range=(0.0, 1e7))
+        p['publish_state'] = declare(self, 'publish_state', False,
+                                     'also publish the full state vector')
+        p['status_period'] = declare(self, 'status_period', 0.5,
+                                     'wall time between status messages [s]',
+                                     range=(0.01, 60.0))
+        p['command_timeout'] = declare(self, 'command_timeout', 1.0,
+                                       'lockstep: wall time to wait for a command [s]',
+                                       range=(0.001, 3600.0))
+        p['timeout_policy'] = declare(self, 'timeout_policy', 'hold',
+                                      'lockstep on timeout: hold (last command) | stop')
+        p['stale_command_timeout'] = declare(
+            self, 'stale_command_timeout', 0.05,
+            'realtime: a command older than this [s] is replaced by safe_command',
+            range=(0.0, 3600.0))
+        p['safe_command'] = declare(self, 'safe_command', [0.0],
+                                    'command used when commands are stale (one per input)')
+        p['start_paused'] = declare(self, 'start_paused', False, 'wait for pause(false)')
+        for topic, default in (('sensors_topic', 'sensors'),
+                               ('parameters_topic', 'nonlinear_parameters'),
+                               ('region_topic', 'region'), ('state_topic', 'state'),
+                               ('status_topic', 'plant_status'), ('info_topic', 'plant_info'),
+                               ('command_topic', 'actuator_command'),
+                               ('gust_topic', 'gust'), ('pilot_topic', 'pilot_command')):
+            p[topic] = declare(self, topic, default, f'topic name ({default})', read_only=True)
+        self.params = p
+        if p['mode'] not in MODES:
+            raise InputError(f'must be one of {MODES}, got {p["mode"]!r}', 'plant_node', 'mode')
+        if p['timeout_policy'] not in ('hold', 'stop'):
+            raise InputError("must be 'hold' or 'stop'", 'plant_node', 'timeout_policy')
+        # -- core objects -------------------------------------------------------------------
+        self.model = load_model(p['model'])
+        db_path = p['database'] or os.path.join(
+            os.path.expanduser('~'), '.cache', 'aeroservo_sim',
+            f'{self.model.name}_{self.model.content_hash}_dt{p["dt"]:g}.npz')
+        t0 = time.perf_counter()
+        self.database = RuntimeDatabase.open(db_path, self.model, p['dt'], speeds=[p['speed']])
+        self.get_logger().info(f'database {db_path}: {len(self.database.speeds)} airspeed(s), '
+                               f'ready in {1e3 * (time.perf_counter() - t0):.1f} ms')
+        self.sim = Simulator(self.database, p['speed'], p['switching'])
+        initial = {}
+        for item in p['initial']:
+            name, _, value = item.partition('=')
+            try:
+                initial[name.strip()] = float(value)
+            except ValueError:
+                raise InputError(f'expected NAME=VALUE, got {item!r}', 'plant_node',
+                                 'initial') from None
+        try:
+            self.sim.reset(initial_state(self.model, self.sim.sub.states, initial))
+        except ValueError as exc:
+            raise InputError(str(exc), 'plant_node', 'initial') from None
+        self.nc = self.sim.n_control
+        self.n_inputs = self.sim.sub.n_inputs
+        self.command = np.zeros(self.nc)
+        self.pilot = np.zeros(self.nc)
+        self.gust = np.zeros(3)
+        safe = np.asarray(p['safe_command'], float)
+        self.safe_command = safe if safe.size == self.nc else np.zeros(self.nc)
+        self.has_gust = self.model.aero.has_gust
+        self.counters = {'rejected': 0, 'timeouts': 0, 'stale': 0, 'overruns': 0,
+                         'missed': 0}
+        self.paused = bool(p['start_paused'])
+        self.finished = False
+        self._last_command_wall = None
+        self._periods = []
+        self._last_tick = None
+        labels = self.sim.sub.outputs
+        # -- publishers and subscriptions ---------------------------------------------------
+        self.pub_sensors = self.create_publisher(Float64MultiArray, p['sensors_topic'],
+                                                 qos.for_mode(p['mode'], 'measurement'))
+        self.pub_params = self.create_publisher(Float64MultiArray, p['parameters_topic'],
+                                                qos.for_mode(p['mode'], 'measurement'))
+        self.pub_region = self.create_publisher(Int32, p['region_topic'],
+                                                qos.for_mode(p['mode'], 'measurement'))
+        self.pub_state = (self.create_publisher(Float64MultiArray, p['state_topic'],
+                                                qos.for_mode(p['mode'], 'measurement'))
+                          if p['publish_state'] else None)
+        self.pub_status = self.create_publisher(String, p['status_topic'], qos.STATUS)
+        self.pub_info = self.create_publisher(String, p['info_topic'], qos.METADATA)
+        self.pub_clock = (self.create_publisher(Clock, '/clock', qos.CLOCK)
+                          if p['mode'] != 'realtime' else None)
+        self.sub_command = self.create_subscription(
+            Float64MultiArray, p['command_topic'], self._on_command,
+            qos.for_mode(p['mode'], 'command'))
+        self.create_subscription(Float64MultiArray, p['pilot_topic'], self._on_pilot,
+                                 qos.COMMAND)
+        self.create_subscription(Float64MultiArray, p['gust_topic'], self._on_gust, qos.COMMAND)
+        self.create_service(Trigger, '~/reset', self._srv_reset)
+        self.create_service(SetBool, '~/pause', self._srv_pause)
+        self.create_service(Trigger, '~/step', self._srv_step)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._msg_sensors = make_array(np.zeros(len(labels)), labels)
+        self._msg_params = make_array(np.zeros(len(self.sim.sub.Cv)),
+                                      [q.name for q in self.model.nonlinear_parameters])
+        self._msg_state = make_array(np.zeros(self.sim.sub.n_states), self.sim.sub.states)
+        self._publish_info()
+        # -- timers -------------------------------------------------------------------------
+        self.create_timer(p['status_period'], self._publish_status)
+        mode = p['mode']
+        self._waiting = False
+        self._answered = True
+        self._started = mode != 'lockstep'
+        if mode == 'realtime':
+            self.create_timer(p['dt'], self._on_tick)
+        elif mode == 'freerun':
+            self.create_timer(1e-4, self._on_freerun)
+        else:
+            self._start_timer = self.create_timer(0.05, self._lockstep_start)
+            self._watchdog = self.create_timer(min(0.05, p['command_timeout'] / 4),
+                                               self._lockstep_watchdog)
+        self.get_logger().info(f'{self.model.name} at {self.sim.speed} m/s, dt = {p["dt"]} s, '
+                               f'{mode} mode, {len(self.model.regions)} regions')
+
+    # -- publishing ---------------------------------------------------------------------------
+    def _publish_info(self):
+        info = {
+            'model': self.model.name, 'model_file': os.path.abspath(self.params['model']),
+            'model_hash': self.model.content_hash, 'dt': self.params['dt'],
+            'mode': self.params['mode'],
+            'sensors': [{'name': o.name, 'unit': o.unit, 'kind': o.kind}
+                        for o in self.model.outputs],
+            'inputs': [{'name': i.name, 'unit': i.unit} for i in self.model.inputs],
+            'nonlinear_parameters': [{'name': q.name, 'unit': q.unit}
+                                     for q in self.model.nonlinear_parameters],
+            'regions': self.model.region_names, 'states': self.sim.sub.states,
+            'coordinates': [{'name': c.name, 'unit': c.unit} for c in self.model.coordinates],
+        }
+        self.pub_info.publish(String(data=json.dumps(info)))
+
+    def _inputs(self):
+        u = np.zeros(self.n_inputs)
+        u[:self.nc] = self.command + self.pilot
+        if self.has_gust:
+            u[self.nc:self.nc + 3] = self.gust
+        return u
+
+    def _publish_outputs(self):
+        sim = self.sim
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=sim_time_msg(sim.t)))
+        self._msg_sensors.data = sim.outputs(self._inputs()).tolist()
+        self.pub_sensors.publish(self._msg_sensors)
+        self._msg_params.data = sim.parameters().tolist()
+        self.pub_params.publish(self._msg_params)
+        self.pub_region.publish(Int32(data=int(sim.region)))
+        if self.pub_state is not None:
+            self._msg_state.data = sim.x.tolist()
+            self.pub_state.publish(self._msg_state)
+
+    def status(self):
+        jitter = np.abs(np.asarray(self._periods) - self.params['dt']) * 1e6 \
+            if self._periods else np.zeros(1)
+        return {'state': ('diverged' if self.sim.status == 'diverged' else
+                          'stopped' if self.sim.status != 'ok' else
+                          'finished' if self.finished else
+                          'paused' if self.paused else 'running'),
+                'sim_time': self.sim.t, 'steps': self.sim.k, 'speed': self.sim.speed,
+                'region': self.model.region_names[self.sim.region],
+                'jitter_p50_us': float(np.percentile(jitter, 50)),
+                'jitter_p99_us': float(np.percentile(jitter, 99)),
+                'jitter_max_us': float(jitter.max()), **self.counters}
+
+    def _publish_status(self):
+        self.pub_status.publish(String(data=json.dumps(self.status())))
+
+    # -- stepping -----------------------------------------------------------------------------
+    def _advance(self):
+        """One step with the current inputs; False once the run cannot go on."""
+        if self.sim.status != 'ok' or self.finished:
+            return False
+        if self.sim.step(self._inputs()) != 'ok':
+            self.get_logger().error(f'diverged at t = {self.sim.t:.4f} s '
+                                    f'(a coordinate passed its limit); stepping stopped')
+            self._publish_status()
+            return False
+        duration = self.params['duration']
+        if duration > 0 and self.sim.t >= duration - 1e-12:
+            self.finished = True
+        return True
+
+    def _finish_if_done(self):
+        if self.finished:
+            self._publish_outputs()
+            self._publish_status()
+            try:   # let the last status reach its subscribers before the process ends
+                self.pub_status.wait_for_all_acked(Duration(seconds=1.0))
+            except Exception as exc:  # not supported by every RMW
+                self.get_logger().debug(f'wait_for_all_acked: {exc!r}')
+                time.sleep(0.2)
+            self.get_logger().info(f'finished: {self.sim.k} steps, t = {self.sim.t:.4f} s')
+            self.context.try_shutdown()     # ends the spin: the process exits with status 0
+
+    def _on_tick(self):
+        now = time.perf_counter()
+        if self._last_tick is not None:
+            period = now - self._last_tick
+            self._periods.append(period)
+            if len(self._periods) > 200000:
+                del self._periods[:100000]
+            missed = int(round(period / self.params['dt'])) - 1
+            if missed > 0:
+                self.counters['missed'] += missed
+                self.counters['overruns'] += 1
+        self._last_tick = now
+        if self.paused:
+            return
+        stale = self.params['stale_command_timeout']
+        if stale > 0 and self._last_command_wall is not None \
+                and now - self._last_command_wall > stale:
+            if not np.array_equal(self.command, self.safe_command):
+                self.counters['stale'] += 1
+                self.get_logger().warning(f'no command for {stale} s: using safe_command')
+            self.command = self.safe_command.copy()
+            self._last_command_wall = None
+        if self._advance():
+            self._publish_outputs()
+        self._finish_if_done()
+
+    def _on_freerun(self):
+        if self.paused:
+            return
+        for _ in range(_FREERUN_BATCH):
+            if not self._advance():
+                break
+            self._publish_outputs()
+            if self.finished:
+                break
+        self._finish_if_done()
+
+    # lockstep: publish y[k], wait for u[k], step, publish y[k+1], ...
+    def _lockstep_start(self):
+        # matched both ways: our sensors reach a subscriber, and a command publisher reaches us
+        if self.pub_sensors.get_subscription_count() == 0 \
+                or self.sub_command.get_publisher_count() == 0:
+            return
+        self._start_timer.cancel()
+        self._started = True
+        self._answered = False
+        self.get_logger().info('controller connected: lockstep running')
+        if not self.paused:
+            self._request()
+
+    def _request(self):
+        self._publish_outputs()
+        self._waiting = True
+        self._wait_since = time.perf_counter()
+
+    def _lockstep_watchdog(self):
+        if not self._waiting or self.paused:
+            return
+        waited = time.perf_counter() - self._wait_since
+        if not self._answered and waited > 0.2:
+            # discovery completes on the two sides at different moments, so the very first
+            # request can be lost although both sides look matched: ask again (the controller
+            # has not seen a sensor message yet, so nothing is counted twice)
+            self._request()
+            return
+        if waited < self.params['command_timeout']:
+            return
+        self.counters['timeouts'] += 1
+        if self.params['timeout_policy'] == 'stop':
+            self.get_logger().error(f'no command within {self.params["command_timeout"]} s '
+                                    f'at step {self.sim.k}: stopping (timeout_policy stop)')
+            self._waiting = False
+            self.sim.status = 'timeout'
+            self._publish_status()
+            return
+        self.get_logger().warning(f'no command within {self.params["command_timeout"]} s at '
+                                  f'step {self.sim.k}: holding the last command')
+        self._lockstep_step()
+
+    def _lockstep_step(self):
+        self._waiting = False
+        if self._advance():
+            if self.finished:
+                self._finish_if_done()
+                return
+            self._request()
+
+    # -- callbacks ----------------------------------------------------------------------------
+    def _reject(self, topic, reason):
+        self.counters['rejected'] += 1
+        self.get_logger().warning(f'rejected a message on {topic}: {reason}',
+                                  throttle_duration_sec=1.0)
+
+    def _on_command(self, msg):
+        u = array_from_msg(msg, self.nc)
+        if u is None:
+            self._reject(self.params['command_topic'],
+                         f'expected {self.nc} finite values, got {len(msg.data)}'
+                         f'{"" if len(msg.data) != self.nc else " with NaN/Inf"}')
+            return
+        self.command = u
+        self._answered = True
+        self._last_command_wall = time.perf_counter()
+        if self.params['mode'] == 'lockstep' and self._waiting and not self.paused:
+            self._lockstep_step()
+
+    def _on_pilot(self, msg):
+        u = array_from_msg(msg, self.nc)
+        if u is None:
+            self._reject(self.params['pilot_topic'], f'expected {self.nc} finite values')
+            return
+        self.pilot = u
+
+    def _on_gust(self, msg):
+        g = array_from_msg(msg, 3)
+        if g is None or not self.has_gust:
+            self._reject(self.params['gust_topic'],
+                         'expected 3 finite values (w, w_dot, w_ddot)' if self.has_gust
+                         else 'the model has no gust input')
+            return
+        self.gust = g
+
+    def _on_set_parameters(self, params):
+        for prm in params:
+            if prm.name == 'speed':
+                try:
+                    self.sim.set_speed(float(prm.value))
+                except (ValueError, TypeError) as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                self.get_logger().info(f'airspeed now {self.sim.speed} m/s')
+            elif prm.name in self.params:
+                self.params[prm.name] = prm.value
+        return SetParametersResult(successful=True)
+
+    def _srv_reset(self, request, response):
+        self.sim.reset()
+        self.command = np.zeros(self.nc)
+        self.finished = False
+        response.success = True
+        response.message = 'state reset to the initial condition'
+        if self.params['mode'] == 'lockstep' and not self.paused and self._started:
+            self._request()
+        return response
+
+    def _srv_pause(self, request, response):
+        was = self.paused
+        self.paused = bool(request.data)
+        response.success = True
+        response.message = 'paused' if self.paused else 'running'
+        if was and not self.paused and self.params['mode'] == 'lockstep' and self._started:
+            self._request()
+        return response
+
+    def _srv_step(self, request, response):
+        if not self.paused:
+            response.success = False
+            response.message = 'pause first: single steps are taken while paused'
+            return response
+        ok = self._advance()
+        self._publish_outputs()
+        response.success = ok
+        response.message = f'step {self.sim.k}, t = {self.sim.t:.6f} s'
+        return response
+
+
+def main(args=None):
+    run_node(PlantNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,125 @@
+"""The QoS profiles of the aeroservo_sim node graph, as named choices.
+
+Compatibility rules that shape these choices (DDS request/offer):
+
+* a RELIABLE subscription does not match a BEST_EFFORT publisher (the reverse matches);
+* a TRANSIENT_LOCAL subscription does not match a VOLATILE publisher (the reverse matches,
+  but then gets no history).
+
+So a topic uses the *same* profile on both sides; subscribers that must accept anything (a
+recorder, ``ros2 topic echo``) use ``rclpy.qos.qos_profile_sensor_data`` (best effort,
+volatile), which matches every publisher here except METADATA's history.
+Figures quoted below are from ``bench/ros_baselines.py`` on the 2-core development machine
+(see docs/ros_notes.md).
+"""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = [
+    'CLOCK', 'COMMAND', 'LOCKSTEP', 'LOCKSTEP_BEST_EFFORT', 'LOCKSTEP_RELIABLE', 'MEASUREMENT',
+    'METADATA', 'STATUS', 'STREAM', 'for_mode',
+]
+
+# Sensor outputs, nonlinear parameters and state in realtime mode: a newer sample supersedes
+# an older one, so a lost or late sample is better dropped than retransmitted (a retransmit
+# arrives after the next sample anyway).  Depth 5 as qos_profile_sensor_data: absorbs a short
+# subscriber stall without queuing stale data for long.
+MEASUREMENT = QoSProfile(
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    history=HistoryPolicy.KEEP_LAST, depth=5,
+    durability=DurabilityPolicy.VOLATILE)
+
+# Actuator commands, pilot inputs and gusts: each one is applied to a specific step and is not
+# superseded by a periodic resend, so it is retransmitted if lost (RELIABLE).  Depth 1: at
+# most one command per step is in flight, and if a sender ever runs ahead the receiver should
+# see the newest command (zero-order hold) rather than a queue of stale ones; KEEP_LAST never
+# blocks the publisher (KEEP_ALL could, on a stalled subscriber).
+COMMAND = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.VOLATILE)
+
+# Lockstep ping-pong (plant sensors -> controller command -> plant step ...): exactly one
+# message in flight per direction, so depth 1 (any depth behaves the same in strict lockstep).
+# RELIABLE by default (LOCKSTEP): best effort measured ~35 % more round trips/s on the idle
+# machine but no gain under CPU contention (EventsExecutor, 2 processes: ~4.1 k/s reliable vs
+# ~3.0 k/s best effort, medians of 3), and one lost message stalls the loop until a timeout.
+# LOCKSTEP_BEST_EFFORT only with a resend-on-timeout in both peers.
+LOCKSTEP_RELIABLE = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.VOLATILE)
+
+LOCKSTEP_BEST_EFFORT = QoSProfile(
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.VOLATILE)
+
+# The lockstep default: losing nothing matters more than a speed-up that does not hold up.
+LOCKSTEP = LOCKSTEP_RELIABLE
+
+# Freerun outputs for a recorder: every step is published as fast as the plant steps; RELIABLE
+# with a deep keep-last history rides out recorder stalls of ~100 steps without ever blocking
+# the plant (drops beyond that show up as gaps in the step counter).
+STREAM = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    durability=DurabilityPolicy.VOLATILE)
+
+# Latched metadata (channel names, units, model info as JSON): a late-joining subscriber gets
+# the last message.  Depth 1: only the current description matters.  Subscribers MUST use this
+# profile too: a VOLATILE subscriber matches but receives no history.
+METADATA = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Status / diagnostics at a few Hz: every report should arrive; depth 10 covers a few seconds
+# of a slow subscriber.
+STATUS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST, depth=10,
+    durability=DurabilityPolicy.VOLATILE)
+
+# /clock: as rclcpp::ClockQoS and the subscription of rclpy's TimeSource (use_sim_time):
+# best effort, depth 1 -- only the latest time matters.  Nodes must not rely on seeing every
+# tick; step-synchronous data travels on the LOCKSTEP topics.
+CLOCK = QoSProfile(
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.VOLATILE)
+
+_BY_MODE = {
+    ('realtime', 'measurement'): MEASUREMENT,
+    ('realtime', 'command'): COMMAND,
+    ('lockstep', 'measurement'): LOCKSTEP,
+    ('lockstep', 'command'): LOCKSTEP,
+    ('freerun', 'measurement'): STREAM,
+    ('freerun', 'command'): COMMAND,
+}
+
+
+def for_mode(mode, role):
+    """Return the profile of a plant topic for a simulation mode.
+
+    Parameters
+    ----------
+    mode : {'realtime', 'lockstep', 'freerun'}
+        The plant's ``mode`` parameter.
+    role : {'measurement', 'command'}
+        ``'measurement'`` for plant outputs (sensors, parameters, state), ``'command'`` for
+        actuator commands into the plant.
+
+    Returns
+    -------
+    rclpy.qos.QoSProfile
+
+    Raises
+    ------
+    ValueError
+        On an unknown mode or role.
+    """
+    try:
+        return _BY_MODE[(mode, role)]
+    except KeyError:
+        raise ValueError(f'no QoS for mode {mode!r} and role {role!r}; modes: realtime, '
+                         'lockstep, freerun; roles: measurement, command') from None

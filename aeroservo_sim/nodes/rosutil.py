@@ -1,0 +1,336 @@
+"""Small helpers that every aeroservo_sim node uses: arrays, parameters, spinning, sim time.
+
+Array convention
+----------------
+Every vector topic is a ``std_msgs/Float64MultiArray`` with exactly one layout dimension::
+
+    layout.data_offset = 0
+    layout.dim[0].label  = 'h,alpha,beta'   # channel names joined by ',' ('' if unnamed)
+    layout.dim[0].size   = len(data)
+    layout.dim[0].stride = len(data)
+
+The layout is built once (:func:`make_array`) and the message is reused: in the hot loop only
+``msg.data`` changes (:func:`set_data`, or ``msg.data = values.tolist()``).  Receivers check the
+length and finiteness with :func:`array_from_msg` and may read the names with
+:func:`labels_from_msg`.
+"""
+import sys
+import array
+import math
+import os
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:  # rclpy older than Jazzy
+    EventsExecutor = None
+
+__all__ = [
+    'array_from_msg', 'declare', 'labels_from_msg', 'make_array', 'make_executor', 'set_data',
+    'sim_time_msg', 'spin',
+]
+
+#: Environment variable overriding the executor choice of :func:`make_executor`.
+EXECUTOR_ENV = 'AEROSERVO_EXECUTOR'
+
+# EventsExecutor.spin() without a timeout busy-waits at 100 % CPU and ignores SIGINT in
+# rclpy 9.1 (Kilted); spinning in slices of this length avoids both (see docs/ros_notes.md).
+_SPIN_SLICE = 0.5
+
+
+def make_array(values, labels=None):
+    """Build a Float64MultiArray whose single layout dimension names its channels.
+
+    Parameters
+    ----------
+    values : array_like
+        The data; flattened to float64.
+    labels : sequence of str or str, optional
+        Channel names, joined with ``','`` into ``dim[0].label`` (a str is used as is).
+        None leaves the label empty.
+
+    Returns
+    -------
+    std_msgs.msg.Float64MultiArray
+        ``dim[0].size == dim[0].stride == len(data)``, ``data_offset == 0``.
+
+    Raises
+    ------
+    ValueError
+        If the number of labels differs from the number of values, or a label contains ','.
+    """
+    data = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    if labels is None:
+        label = ''
+    elif isinstance(labels, str):
+        label = labels
+    else:
+        labels = [str(x) for x in labels]
+        if len(labels) != data.size:
+            raise ValueError(f'{len(labels)} labels for {data.size} values')
+        if any(',' in x for x in labels):
+            raise ValueError(f'a channel label must not contain a comma: {labels}')
+        label = ','.join(labels)
+    dim = MultiArrayDimension(label=label, size=data.size, stride=data.size)
+    msg = Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0))
+    set_data(msg, data)
+    return msg
+
+
+def set_data(msg, values):
+    """Replace ``msg.data`` with float64 values (the fastest assignment, about 0.4 us).
+
+    Parameters
+    ----------
+    msg : std_msgs.msg.Float64MultiArray
+        The message to fill (its layout is left alone).
+    values : array_like
+        The new data, flattened to float64.
+
+    Returns
+    -------
+    std_msgs.msg.Float64MultiArray
+        ``msg``.
+    """
+    data = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    msg.data = array.array('d', data.tobytes())
+    return msg
+
+
+def labels_from_msg(msg):
+    """Return the channel names of a message built by :func:`make_array` (``[]`` if none).
+
+    Parameters
+    ----------
+    msg : std_msgs.msg.Float64MultiArray
+        The message.
+
+    Returns
+    -------
+    list of str
+    """
+    dims = msg.layout.dim
+    return dims[0].label.split(',') if dims and dims[0].label else []
+
+
+def array_from_msg(msg, n=None, *, topic=None, strict=False):
+    """Return ``msg.data`` as a float64 ndarray after checking its length and finiteness.
+
+    Parameters
+    ----------
+    msg : std_msgs.msg.Float64MultiArray
+        The received message.
+    n : int, optional
+        Required number of values; None accepts any length.
+    topic : str, optional
+        Topic name used in the error message.
+    strict : bool, optional
+        Raise ValueError on a bad message instead of returning None.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        A fresh (not shared with the message) 1-D array, or None if the message is bad and
+        ``strict`` is false.
+
+    Raises
+    ------
+    ValueError
+        If ``strict`` and the length is not ``n`` or a value is NaN or infinite.
+    """
+    values = np.frombuffer(msg.data, dtype=np.float64)
+    if n is not None and values.size != n:
+        reason = f'expected {n} values, got {values.size}'
+    elif not np.isfinite(values).all():
+        reason = f'non-finite value in {values.tolist()}'
+    else:
+        return values.copy()
+    if strict:
+        raise ValueError(f'bad message on {topic or "a topic"}: {reason}')
+    return None
+
+
+def declare(node, name, default, description, *, read_only=False, range=None, integer=False):
+    """Declare a statically typed parameter with a descriptor and return its value.
+
+    Numbers are doubles unless ``integer`` is true, so ``declare(node, 'dt', 1, ...)`` is a
+    DOUBLE parameter, and an integer override such as ``-p speed:=17`` is accepted for it
+    (rclpy alone rejects it with InvalidParameterTypeException).
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+        The node.
+    name : str
+        Parameter name.
+    default : bool, int, float, str or list of one of those
+        Default value; it fixes the parameter type.  A list must not be empty.
+    description : str
+        Human-readable description, shown by ``ros2 param describe``.
+    read_only : bool, optional
+        Refuse changes after start-up.
+    range : tuple of (lo, hi), optional
+        Inclusive bounds, checked by rclpy on declaration and on every change.
+    integer : bool, optional
+        Declare an INTEGER parameter (``default`` and ``range`` are cast to int).
+
+    Returns
+    -------
+    object
+        The value after command-line / YAML overrides.
+    """
+    is_number = isinstance(default, (int, float)) and not isinstance(default, bool)
+    if integer:
+        default = int(default)
+    elif is_number:
+        default = float(default)
+        _coerce_integer_override(node, name)
+    elif range is not None:
+        raise ValueError(f'parameter {name}: a range needs a numeric default, got {default!r}')
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if range is not None:
+        lo, hi = range
+        if integer:
+            descriptor.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=0)]
+        else:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return node.declare_parameter(name, default, descriptor).value
+
+
+def _coerce_integer_override(node, name):
+    """Turn an INTEGER override of a DOUBLE parameter into a DOUBLE one (``speed:=17``)."""
+    overrides = getattr(node, '_parameter_overrides', {})
+    override = overrides.get(name)
+    if override is not None and override.type_ == Parameter.Type.INTEGER:
+        overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
+
+
+def sim_time_msg(t_seconds):
+    """Convert a simulation time in seconds into a ``builtin_interfaces/Time``.
+
+    Parameters
+    ----------
+    t_seconds : float
+        Time since the start of the simulation [s], >= 0; rounded to the nanosecond.
+
+    Returns
+    -------
+    builtin_interfaces.msg.Time
+    """
+    if not t_seconds >= 0.0 or math.isinf(t_seconds):
+        raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
+    sec, nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def make_executor(context=None, kind=None):
+    """Create the fastest available executor.
+
+    Parameters
+    ----------
+    context : rclpy.context.Context, optional
+        The context; the default context if None.
+    kind : {'events', 'single'}, optional
+        Force an executor; default: ``$AEROSERVO_EXECUTOR``, else ``'events'`` when
+        ``rclpy.experimental.EventsExecutor`` exists (several times faster), else ``'single'``.
+
+    Returns
+    -------
+    rclpy.executors.Executor
+    """
+    kind = kind or os.environ.get(EXECUTOR_ENV) or ('events' if EventsExecutor else 'single')
+    if kind == 'events' and EventsExecutor is not None:
+        return EventsExecutor(context=context)
+    if kind in ('events', 'single'):
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f'{EXECUTOR_ENV} must be events or single, got {kind!r}')
+
+
+def spin(node_or_nodes, *, args=None, executor=None):
+    """Spin nodes until shutdown; SIGINT / SIGTERM end it quietly (no traceback).
+
+    Signals work through rclpy's handlers, which ``rclpy.init`` installs for the default
+    context only (the factory form uses it); don't replace them with ``signal.signal``.
+
+    Parameters
+    ----------
+    node_or_nodes : Node, sequence of Node, or callable
+        Nodes to spin (rclpy already initialised by the caller), or a node class / factory
+        returning a node or a sequence of nodes: then this call also initialises rclpy with
+        ``args``, destroys the nodes and shuts rclpy down.
+    args : list of str, optional
+        Command-line arguments for ``rclpy.init`` (factory form only).
+    executor : rclpy.executors.Executor, optional
+        Default: :func:`make_executor`.
+
+    Examples
+    --------
+    >>> def main(args=None):
+    ...     spin(PlantNode, args=args)        # doctest: +SKIP
+    """
+    if isinstance(node_or_nodes, Node) or not callable(node_or_nodes):
+        _spin_nodes(node_or_nodes, executor)
+        return
+    try:
+        with rclpy.init(args=args):
+            nodes = node_or_nodes()
+            try:
+                _spin_nodes(nodes, executor)
+            finally:
+                for node in _as_list(nodes):
+                    node.destroy_node()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+
+
+def _as_list(nodes):
+    return [nodes] if isinstance(nodes, Node) else list(nodes)
+
+
+def _spin_nodes(nodes, executor):
+    nodes = _as_list(nodes)
+    context = nodes[0].context
+    executor = executor or make_executor(context)
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        if isinstance(executor, Executor):
+            executor.spin()
+        else:  # EventsExecutor (not an rclpy.executors.Executor subclass)
+            while context.ok():
+                executor.spin_until_future_complete(executor.create_future(), _SPIN_SLICE)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+
+
+def run_node(node_class, args=None):
+    """``main()`` of a node: spin ``node_class`` until shutdown, then exit.
+
+    A bad parameter or file (:class:`~aeroservo_sim.errors.InputError`) is reported in one
+    line without a traceback and the process exits with status 2. A node ends its own run by
+    setting ``exit_code`` and shutting its context down (never by raising in a callback).
+    """
+    from ..errors import InputError
+    made = []
+
+    def factory():
+        made.append(node_class())
+        return made[-1]
+
+    try:
+        spin(factory, args=args)
+    except InputError as exc:
+        print(f'{node_class.__name__}: error: {exc}', file=sys.stderr)
+        sys.exit(2)
+    sys.exit(getattr(made[0], 'exit_code', 0) if made else 0)

@@ -1,0 +1,41 @@
+# Parameters of the aeroservo_sim node graph (ros__parameters form, keyed by node name).
+# ros2 launch aeroservo_sim aeroservo_sim.launch.py params:=<this file>
+# aeroservo-sim run --params <this file>
+plant_node:
+  ros__parameters:
+    model: ""                      # model file; empty: the installed conner_freeplay.yaml
+    database: ""                   # run-time database (.npz); empty: ~/.cache/aeroservo_sim/
+    dt: 0.001                      # s
+    speed: 17.447                  # m/s, changeable at run time
+    mode: lockstep                 # realtime | lockstep | freerun
+    switching: event               # event | step
+    initial: ["alpha=0.01"]        # NAME=VALUE, m and rad
+    duration: 0.0                  # s of sim time, 0: until stopped
+    publish_state: false
+    status_period: 0.5             # s (wall)
+    command_timeout: 1.0           # s (wall), lockstep
+    timeout_policy: hold           # hold | stop
+    stale_command_timeout: 0.05    # s (wall), realtime
+    safe_command: [0.0]
+    start_paused: false
+controller_node:
+  ros__parameters:
+    controller: zero               # zero | controller YAML file | module:Class
+    mode: lockstep
+disturbance_node:
+  ros__parameters:
+    speed: 17.447                  # m/s
+    gust_amplitude: 0.0            # m/s, 0: no gust
+    gust_length: 6.35              # m
+    gust_delay: 1.0                # s
+    turbulence: none               # none | dryden | von_karman
+    turbulence_intensity: 0.1      # m/s
+    turbulence_scale: 50.0         # m
+    seed: 0
+    pilot_shape: none              # none | step | doublet | sine | chirp | one_cycle
+    pilot_channel: 0
+    pilot_amplitude: 0.0
+    pilot_start: 0.0
+    pilot_duration: 1.0
+    pilot_frequency: 1.0
+    pilot_frequency_end: 10.0

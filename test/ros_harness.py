@@ -1,0 +1,379 @@
+"""Test helpers for nodes started as separate processes talking over real DDS.
+
+Each test gets its own ROS domain (:func:`isolated_domain`, fixture ``ros_domain``), so tests
+that run at the same time, or again right after, do not hear each other; discovery is limited
+to this machine (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``).
+
+* :func:`ros_process` starts ``python -m module`` / a script / ``python -c code`` in that domain,
+  logs stdout and stderr to files and always stops it (SIGINT, SIGTERM, SIGKILL).
+* :class:`Probe` is an in-test node in a fresh rclpy Context on that domain, spun in a
+  background thread, to subscribe, publish, call services and read parameters.
+* :func:`wait_for` polls a predicate.
+
+Example::
+
+    def test_talker(ros_domain, tmp_path):
+        cmd = python_cmd(module='aeroservo_sim.nodes.plant_node')
+        with ros_process(cmd, ros_domain, tmp_path) as proc, Probe(ros_domain) as probe:
+            got = probe.subscribe(Float64MultiArray, 'sensors', qos.MEASUREMENT)
+            assert wait_for(lambda: len(got) >= 3, 10.0), proc.logs()
+        assert_clean_exit(proc)
+"""
+import contextlib
+import fcntl
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import pytest
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+__all__ = [
+    'DOMAIN_RANGE', 'Probe', 'RosProcess', 'assert_clean_exit', 'isolated_domain',
+    'python_cmd', 'ros_domain', 'ros_env', 'ros_process', 'wait_for',
+]
+
+#: Domain ids handed out to tests (bench/ros_baselines.py uses 60..99; 0 is the default).
+DOMAIN_RANGE = range(1, 60)
+_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'aeroservo_ros_domains')
+_counter = itertools.count()
+
+
+@contextlib.contextmanager
+def isolated_domain():
+    """Reserve a ROS domain id no other harness user on this machine holds.
+
+    The id starts from a pid- and call-derived offset and is held by an ``flock`` on a file
+    in ``$TMPDIR/aeroservo_ros_domains`` until the block exits, so parallel pytest runs and
+    back-to-back tests never share a domain.
+
+    Yields
+    ------
+    int
+        A domain id in :data:`DOMAIN_RANGE`.
+    """
+    os.makedirs(_LOCK_DIR, exist_ok=True)
+    n = len(DOMAIN_RANGE)
+    start = (os.getpid() * 7 + next(_counter)) % n
+    for i in range(n):
+        domain_id = DOMAIN_RANGE[(start + i) % n]
+        fd = os.open(os.path.join(_LOCK_DIR, f'{domain_id}.lock'), os.O_CREAT | os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue
+        try:
+            yield domain_id
+        finally:
+            os.close(fd)  # releases the lock
+        return
+    raise RuntimeError(f'all ROS domains {DOMAIN_RANGE} are in use by other tests')
+
+
+@pytest.fixture
+def ros_domain():
+    """Pytest fixture: an isolated domain id for one test (import it into the test module)."""
+    with isolated_domain() as domain_id:
+        yield domain_id
+
+
+def ros_env(domain_id, log_dir=None, extra=None):
+    """Environment for a child process on ``domain_id``, localhost-only discovery.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS_DOMAIN_ID of the child.
+    log_dir : str or path, optional
+        Where rcl writes its log files (ROS_LOG_DIR), instead of ``~/.ros/log``.
+    extra : dict, optional
+        More variables (override the above).
+
+    Returns
+    -------
+    dict
+    """
+    env = dict(os.environ)
+    env.pop('ROS_LOCALHOST_ONLY', None)  # deprecated; conflicts with the discovery range
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_STATIC_PEERS='', PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
+               PYTHONPATH=os.pathsep.join(filter(None, [ROOT, env.get('PYTHONPATH')])))
+    if log_dir is not None:
+        env['ROS_LOG_DIR'] = os.path.join(str(log_dir), 'ros_log')
+    env.update(extra or {})
+    return env
+
+
+def python_cmd(*, module=None, script=None, code=None, args=()):
+    """Command line running this interpreter on a module, a script or inline code.
+
+    Parameters
+    ----------
+    module, script, code : str
+        Exactly one: ``python -m module``, ``python script`` or ``python -c code``.
+    args : sequence of str
+        Appended arguments (e.g. ``['--ros-args', '-p', 'dt:=0.001']``).
+
+    Returns
+    -------
+    list of str
+    """
+    if sum(x is not None for x in (module, script, code)) != 1:
+        raise ValueError('give exactly one of module, script, code')
+    head = ['-m', module] if module else [script] if script else ['-c', code]
+    return [sys.executable, *head, *args]
+
+
+class RosProcess:
+    """A child process with its output in ``<log_dir>/<name>.out`` / ``.err``.
+
+    Parameters
+    ----------
+    cmd : list of str
+        Command line.
+    env : dict
+        Environment (see :func:`ros_env`).
+    log_dir : str or path
+        Folder for the output files.
+    name : str
+        Base name of the output files.
+    """
+
+    def __init__(self, cmd, env, log_dir, name):
+        self.cmd, self.env, self.name = cmd, env, name
+        os.makedirs(str(log_dir), exist_ok=True)
+        self.out_path = os.path.join(str(log_dir), f'{name}.out')
+        self.err_path = os.path.join(str(log_dir), f'{name}.err')
+        self.proc = None
+
+    def start(self):
+        """Start the process in its own session (signals reach only it and its children)."""
+        with open(self.out_path, 'wb') as out, open(self.err_path, 'wb') as err:
+            self.proc = subprocess.Popen(self.cmd, env=self.env, stdout=out, stderr=err,
+                                         stdin=subprocess.DEVNULL, start_new_session=True)
+        return self
+
+    @property
+    def alive(self):
+        """True while the process runs."""
+        return self.proc is not None and self.proc.poll() is None
+
+    @property
+    def returncode(self):
+        """Exit code (negative: killed by that signal), None while running."""
+        return self.proc.poll()
+
+    def stdout(self):
+        """Everything written to stdout so far."""
+        with open(self.out_path, errors='replace') as f:
+            return f.read()
+
+    def stderr(self):
+        """Everything written to stderr so far (rclpy logging goes here)."""
+        with open(self.err_path, errors='replace') as f:
+            return f.read()
+
+    def logs(self, tail=3000):
+        """The last ``tail`` characters of stdout and stderr, for assertion messages."""
+        return (f'--- {self.name} (rc={self.returncode}) stdout:\n{self.stdout()[-tail:]}'
+                f'\n--- stderr:\n{self.stderr()[-tail:]}')
+
+    def stop(self, timeout=5.0):
+        """SIGINT, then SIGTERM, then SIGKILL the process group; return the exit code.
+
+        Parameters
+        ----------
+        timeout : float
+            Wait after SIGINT [s]; SIGTERM gets 2 s more before SIGKILL.
+        """
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
+                          (signal.SIGKILL, 5.0)):
+            if not self.alive:
+                break
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.proc.wait(wait)
+            except subprocess.TimeoutExpired:
+                pass
+        return self.proc.wait()
+
+
+@contextlib.contextmanager
+def ros_process(cmd, domain_id, log_dir, *, name='proc', env=None, stop_timeout=5.0):
+    """Run ``cmd`` on ``domain_id`` for the duration of the block, then stop it.
+
+    Parameters
+    ----------
+    cmd : list of str
+        Command line (see :func:`python_cmd`).
+    domain_id : int
+        ROS domain of the child.
+    log_dir : str or path
+        Folder for ``<name>.out``, ``<name>.err`` and rcl's log files.
+    name : str
+        Name of the output files.
+    env : dict, optional
+        Extra environment variables.
+    stop_timeout : float
+        Grace period after SIGINT before escalating [s].
+
+    Yields
+    ------
+    RosProcess
+        Started; stopped (``returncode`` set) after the block.
+    """
+    proc = RosProcess(cmd, ros_env(domain_id, log_dir, env), log_dir, name).start()
+    try:
+        yield proc
+    finally:
+        proc.stop(stop_timeout)
+
+
+def assert_clean_exit(proc, codes=(0,)):
+    """Assert that a stopped process exited with one of ``codes`` and printed no traceback."""
+    assert proc.returncode in codes, proc.logs()
+    assert 'Traceback' not in proc.stderr(), proc.logs()
+
+
+def wait_for(predicate, timeout=5.0, interval=0.01):
+    """Poll ``predicate`` until it returns a truthy value or ``timeout`` [s] passes.
+
+    Returns
+    -------
+    object
+        The truthy value, or False on timeout (use as ``assert wait_for(...), message``).
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value or time.monotonic() >= deadline:
+            return value or False
+        time.sleep(interval)
+
+
+class Probe:
+    """An in-test node on ``domain_id`` in its own rclpy Context, spun in a background thread.
+
+    Use as a context manager.  Entities can be created while it spins.  A fresh Context per
+    probe means the test process never touches rclpy's default context and signal handlers,
+    and any number of probes (also on different domains) can coexist.
+
+    Parameters
+    ----------
+    domain_id : int
+        ROS domain.
+    name : str
+        Node name.
+    """
+
+    def __init__(self, domain_id, name='probe'):
+        self.domain_id, self.name = domain_id, name
+        self.context = self.node = self.executor = None
+        self._thread, self._stop = None, threading.Event()
+
+    def __enter__(self):
+        # rcl reads the discovery range from the environment in rcl_init.
+        old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        try:
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, domain_id=self.domain_id)
+        finally:
+            if old is None:
+                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+            else:
+                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
+        self.node = rclpy.create_node(self.name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name=f'{self.name}-spin', daemon=True)
+        self._thread.start()
+        return self
+
+    def _spin(self):
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def subscribe(self, msg_type, topic, qos=10):
+        """Subscribe and return the list that received messages are appended to."""
+        received = []
+        self.node.create_subscription(msg_type, topic, received.append, qos)
+        return received
+
+    def publisher(self, msg_type, topic, qos=10):
+        """Create a publisher; see :meth:`wait_for_subscribers` before the first publish."""
+        return self.node.create_publisher(msg_type, topic, qos)
+
+    def wait_for_publishers(self, topic, n=1, timeout=10.0):
+        """Wait until ``topic`` has at least ``n`` publishers in the graph."""
+        return wait_for(lambda: self.node.count_publishers(topic) >= n, timeout)
+
+    def wait_for_subscribers(self, topic, n=1, timeout=10.0):
+        """Wait until ``topic`` has at least ``n`` subscribers in the graph."""
+        return wait_for(lambda: self.node.count_subscribers(topic) >= n, timeout)
+
+    def call(self, srv_type, name, request=None, timeout=10.0):
+        """Call a service and return the response.
+
+        Raises
+        ------
+        TimeoutError
+            If the service is not available or does not answer within ``timeout`` [s].
+        """
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f'service {name} not available after {timeout} s')
+            done = threading.Event()
+            future = client.call_async(request if request is not None else srv_type.Request())
+            future.add_done_callback(lambda _: done.set())
+            if not done.wait(timeout):
+                raise TimeoutError(f'service {name} did not answer within {timeout} s')
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def get_parameters(self, node_name, names, timeout=10.0):
+        """Read parameters of another node through its ``get_parameters`` service.
+
+        Returns
+        -------
+        dict
+            ``{name: python value}`` (None for an undeclared parameter).
+        """
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        response = self.call(GetParameters, f'{node_name}/get_parameters',
+                             GetParameters.Request(names=list(names)), timeout)
+        return {n: parameter_value_to_python(v) for n, v in zip(names, response.values)}
+
+    def set_parameters(self, node_name, values, timeout=10.0):
+        """Set parameters of another node; return ``{name: (successful, reason)}``."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        params = [Parameter(n, value=v).to_parameter_msg() for n, v in values.items()]
+        response = self.call(SetParameters, f'{node_name}/set_parameters',
+                             SetParameters.Request(parameters=params), timeout)
+        return {n: (r.successful, r.reason) for n, r in zip(values, response.results)}

@@ -1,0 +1,90 @@
+"""The command line: JSON shapes, plots, and exit status 2 with a clear message on bad input."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import CONNER, ROOT
+
+
+def cli(*args, cwd=None):
+    env = dict(os.environ, PYTHONPATH=ROOT)
+    return subprocess.run([sys.executable, '-m', 'aeroservo_sim.cli', *args], cwd=cwd or ROOT,
+                          env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_flutter_json_and_plot(tmp_path):
+    png = tmp_path / 'flutter.png'
+    p = cli('flutter', '--model', CONNER, '--json', '--plot', str(png))
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    names = [r['name'] for r in out['regions']]
+    assert names == ['flap_below', 'freeplay', 'flap_above']
+    nominal = out['regions'][2]
+    assert nominal['flutter_speed'] == pytest.approx(23.9, rel=0.03)
+    assert nominal['flutter_frequency'] > 0
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_flutter_parameter_sweep_json(tmp_path):
+    p = cli('flutter', '--model', CONNER, '--sweep', 'K_beta=1.0:1.6:4', '--json',
+            '--plot', str(tmp_path / 'k.png'))
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out['parameter'] == 'K_beta'
+    assert [pt['value'] for pt in out['points']] == pytest.approx([1.0, 1.2, 1.4, 1.6])
+    assert set(out['points'][0]) == {'value', 'flutter_speed', 'flutter_frequency'}
+
+
+def test_simulate_json_keys_out_file_and_plot(tmp_path):
+    csv = tmp_path / 'run.csv'
+    p = cli('simulate', '--model', CONNER, '--speed', '17.447', '--duration', '4',
+            '--initial', 'alpha=0.01', '--json', '--out', str(csv),
+            '--plot', str(tmp_path / 'run.png'))
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert {'regime', 'rms', 'frequency', 'steps'} <= set(out)
+    assert set(out['rms']) == {'h', 'alpha', 'beta'}
+    assert out['steps'] == 4000
+    data = np.genfromtxt(csv, delimiter=',', names=True)
+    assert len(data) == 4001
+    assert data['alpha'][0] == pytest.approx(0.01)
+
+
+@pytest.mark.parametrize('args, needle', [
+    (['simulate', '--speed', '-3', '--duration', '1'], 'positive'),
+    (['simulate', '--speed', '10', '--duration', '1', '--initial', 'theta=1'], 'theta'),
+    (['simulate', '--speed', '10', '--duration', '1', '--initial', 'alpha'], 'NAME=VALUE'),
+    (['simulate', '--speed', '10', '--duration', '1', '--switching', 'magic'], 'magic'),
+    (['flutter', '--sweep', 'K_gamma=0:1:3'], 'K_gamma'),
+    (['flutter', '--sweep', 'K_beta=1:0:3'], 'STOP'),
+    (['sweep', '--speeds', '1:2'], 'START:STOP:N'),
+    (['simulate', '--model', 'nope.yaml', '--speed', '10', '--duration', '1'], 'nope.yaml'),
+])
+def test_bad_arguments_exit_2_without_traceback(args, needle):
+    p = cli(*args)
+    assert p.returncode == 2
+    assert needle in p.stderr
+    assert 'Traceback' not in p.stderr
+
+
+def test_failed_run_leaves_no_partial_output(tmp_path):
+    out = tmp_path / 'run.csv'
+    p = cli('simulate', '--model', CONNER, '--speed', '10', '--duration', '1',
+            '--initial', 'theta=1', '--out', str(out))
+    assert p.returncode == 2
+    assert not out.exists()
+    assert os.listdir(tmp_path) == []
+
+
+def test_sweep_relative_json(tmp_path):
+    p = cli('sweep', '--model', CONNER, '--speeds', '0.15:0.75:3', '--relative', '--duration',
+            '20', '--json', '--plot', str(tmp_path / 'fig7.png'))
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    regimes = [pt['regime'] for pt in out['points']]
+    assert regimes[0] == 'decay' and regimes[-1] == 'harmonic_lco'
+    assert (tmp_path / 'fig7.png').stat().st_size > 10000
