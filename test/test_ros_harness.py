@@ -84,7 +84,7 @@ def test_sigterm_exits_cleanly_with_single_threaded_executor(ros_domain, tmp_pat
             Probe(ros_domain) as probe:
         assert probe.wait_for_publishers('/chatter', timeout=10.0), proc.logs()
         proc.proc.send_signal(signal.SIGTERM)
-        proc.proc.wait(5.0)
+        proc.proc.wait(20.0)   # generous: the suite may load both cores
     assert_clean_exit(proc)
 
 

@@ -142,6 +142,7 @@ class PlantNode(Node):
         self.counters = {'rejected': 0, 'timeouts': 0, 'stale': 0, 'overruns': 0,
                          'missed': 0}
         self.paused = bool(p['start_paused'])
+        self._last_warning = {}
         self.finished = False
         self._last_command_wall = None
         self._periods = []
@@ -361,16 +362,20 @@ class PlantNode(Node):
 
     # -- callbacks ----------------------------------------------------------------------------
     def _reject(self, topic, reason):
+        """Count a bad message and warn (at most once a second per topic)."""
         self.counters['rejected'] += 1
-        self.get_logger().warning(f'rejected a message on {topic}: {reason}',
-                                  throttle_duration_sec=1.0)
+        now = time.monotonic()
+        if now - self._last_warning.get(topic, -1e9) >= 1.0:
+            self._last_warning[topic] = now
+            self.get_logger().warning(f'rejected a message on {topic}: {reason} '
+                                      f'({self.counters["rejected"]} rejected so far)')
 
     def _on_command(self, msg):
         u = array_from_msg(msg, self.nc)
         if u is None:
             self._reject(self.params['command_topic'],
-                         f'expected {self.nc} finite values, got {len(msg.data)}'
-                         f'{"" if len(msg.data) != self.nc else " with NaN/Inf"}')
+                         f'expected {self.nc} finite value(s), got {len(msg.data)}'
+                         f'{"" if len(msg.data) != self.nc else " containing NaN or Inf"}')
             return
         self.command = u
         self._answered = True
@@ -420,7 +425,8 @@ class PlantNode(Node):
         was = self.paused
         self.paused = bool(request.data)
         response.success = True
-        response.message = 'paused' if self.paused else 'running'
+        response.message = (f'{"paused" if self.paused else "running"} at step {self.sim.k}, '
+                            f't = {self.sim.t:.6f} s')
         if was and not self.paused and self.params['mode'] == 'lockstep' and self._started:
             self._request()
         return response

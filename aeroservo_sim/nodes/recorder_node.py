@@ -1,0 +1,399 @@
+"""recorder_node: records the plant's topics into a rosbag2 folder (mcap or sqlite3).
+
+Written with the pure-Python ``rosbags`` library, so no rosbag2 install is needed, and read by
+``ros2 bag info`` / ``ros2 bag play`` of a real install (CDR payloads, rosbag2 metadata v9,
+message definitions and RIHS01 type hashes in the storage).
+
+Recording
+    Every subscription is *raw* (``create_subscription(..., raw=True)``): the callback gets the
+    serialized CDR bytes exactly as they travelled, and writes them into the bag at once -- no
+    deserialization, no re-serialization, ~10 us of Python per message.
+Timestamps
+    Sim time: the latest ``/clock`` received (the plant publishes ``/clock`` before the outputs
+    of each step, so a step's sensors carry that step's time).  In ``realtime`` mode, where
+    there is no ``/clock``, the system clock (``time.time_ns()``, what ``ros2 bag record``
+    uses) -- also when ``use_sim_time`` is true.  Messages before the first ``/clock``
+    (``plant_info``, the status while paused) are stamped 0 in sim time.
+QoS
+    Reliability and durability of the plant's profile for the ``mode`` (``qos.for_mode``,
+    ``qos.METADATA``, ``qos.STATUS``, ``qos.CLOCK``, ``qos.COMMAND``), with a deep keep-last
+    reader history (``history_depth``): the depth is not part of QoS matching, and a deep
+    reader queue rides out recorder stalls without losing samples.  ``plant_info`` is
+    transient-local, so the latched description is recorded even if the recorder starts late.
+Metadata
+    ``custom_data`` of the rosbag2 metadata (``metadata.yaml``, and the mcap file's ``rosbag2``
+    metadata record) carries ``aeroservo_sim.model_hash``, ``aeroservo_sim.run_parameters``
+    (JSON), ``aeroservo_sim.plant_info`` (JSON), ``aeroservo_sim.mode``,
+    ``aeroservo_sim.time_source`` and ``aeroservo_sim.recorder`` (JSON: per-topic counts).
+    The same information is also in the bag as messages: the latched ``plant_info`` and a
+    ``run_parameters`` std_msgs/String (JSON) written when the bag is opened.
+Shutdown
+    The writer is closed (chunk index, summary, ``metadata.yaml``) in ``destroy_node``, which
+    runs on every way out of the spin: SIGINT and SIGTERM (rclpy's handlers shut the context
+    down), the plant going away (nothing changes for the recorder), or an exception.  Only
+    SIGKILL leaves an unfinished bag.
+Errors
+    An existing ``output`` folder is never overwritten: one-line error, exit status 2.
+"""
+import json
+import os
+import struct
+import tempfile
+import time
+
+from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, Int32, String
+
+from ..errors import InputError
+from . import qos
+from .rosutil import declare, run_node
+
+__all__ = ['RecorderNode', 'main', 'STORAGES', 'CUSTOM_PREFIX']
+
+STORAGES = ('mcap', 'sqlite3')
+MODES = ('realtime', 'lockstep', 'freerun')
+#: Prefix of this package's keys in the rosbag2 ``custom_data``.
+CUSTOM_PREFIX = 'aeroservo_sim.'
+RUN_PARAMETERS_TOPIC = 'run_parameters'
+#: Environment variable: set to 0 to keep Fast DDS's default shared-memory buffers.
+SHM_ENV = 'AEROSERVO_RECORDER_SHM'
+
+# Fast DDS profile of the recorder process only: the default shared-memory port of a
+# participant queues 512 messages; a recorder starved of CPU for a few tens of ms (2 cores,
+# plant and controller each busy with the lockstep ping-pong) overflows it, and the plant's
+# keep-last-1 writers cannot resend what was dropped: measured 555 of 5000 steps lost on every
+# topic in a 5 s lockstep run, none with this profile.
+_FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>aeroservo_recorder_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>16777216</segment_size>
+      <port_queue_capacity>65536</port_queue_capacity>
+    </transport_descriptor>
+  </transport_descriptors>
+  <participant profile_name="aeroservo_recorder" is_default_profile="true">
+    <rtps>
+      <userTransports>
+        <transport_id>aeroservo_recorder_shm</transport_id>
+      </userTransports>
+      <useBuiltinTransports>true</useBuiltinTransports>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+_TYPES = {
+    Float64MultiArray: 'std_msgs/msg/Float64MultiArray',
+    Int32: 'std_msgs/msg/Int32',
+    String: 'std_msgs/msg/String',
+    Clock: 'rosgraph_msgs/msg/Clock',
+}
+
+
+def _bag_qos(profile):
+    """rosbags ``Qos`` (the offered profile written into the metadata) of an rclpy profile."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+
+    def duration(d):
+        sec, nsec = divmod(int(d.nanoseconds), 1_000_000_000)
+        return QosTime(sec, nsec)
+
+    return Qos(QosHistory(int(profile.history)), int(profile.depth),
+               QosReliability(int(profile.reliability)), QosDurability(int(profile.durability)),
+               duration(profile.deadline), duration(profile.lifespan),
+               QosLiveliness(int(profile.liveliness)),
+               duration(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def _deep(profile, depth):
+    """The same profile with a keep-last history of ``depth`` (compatible with the original)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=profile.reliability, durability=profile.durability,
+                      deadline=profile.deadline, lifespan=profile.lifespan,
+                      liveliness=profile.liveliness,
+                      liveliness_lease_duration=profile.liveliness_lease_duration)
+
+
+class RecorderNode(Node):
+    """Subscribes to the plant graph's topics and writes every message into a rosbag2."""
+
+    def __init__(self, **kwargs):
+        super().__init__('recorder_node', **kwargs)
+        self.writer = None
+        self._closed = False
+        p = {}
+        p['output'] = declare(self, 'output', '', 'bag folder to create; must not exist',
+                              read_only=True)
+        p['storage'] = declare(self, 'storage', 'mcap', 'bag storage: mcap | sqlite3',
+                               read_only=True)
+        p['mode'] = declare(self, 'mode', '',
+                            "the plant's mode (QoS and time source): realtime | lockstep | "
+                            "freerun; empty: run_parameters['mode'], else lockstep",
+                            read_only=True)
+        p['run_parameters'] = declare(self, 'run_parameters', '{}',
+                                      "JSON object: the run's parameters, stored in the bag",
+                                      read_only=True)
+        p['history_depth'] = declare(self, 'history_depth', 10000,
+                                     'reader history depth of every subscription',
+                                     read_only=True, integer=True, range=(1, 10_000_000))
+        for topic, default in (('sensors_topic', 'sensors'),
+                               ('parameters_topic', 'nonlinear_parameters'),
+                               ('region_topic', 'region'), ('state_topic', 'state'),
+                               ('status_topic', 'plant_status'), ('info_topic', 'plant_info'),
+                               ('command_topic', 'actuator_command'),
+                               ('gust_topic', 'gust'), ('pilot_topic', 'pilot_command'),
+                               ('clock_topic', '/clock'),
+                               ('recorder_status_topic', 'recorder_status')):
+            p[topic] = declare(self, topic, default, f'topic name ({default})', read_only=True)
+        self.params = p
+        # -- checks -------------------------------------------------------------------------
+        if not p['output']:
+            raise InputError('no bag folder given (parameter output)', 'recorder_node',
+                             'output')
+        output = os.path.abspath(os.path.expanduser(p['output']))
+        if os.path.exists(output):
+            raise InputError('the bag folder exists already; not overwriting it', output)
+        if p['storage'] not in STORAGES:
+            raise InputError(f'must be one of {STORAGES}, got {p["storage"]!r}',
+                             'recorder_node', 'storage')
+        try:
+            run_parameters = json.loads(p['run_parameters'] or '{}')
+        except ValueError as exc:
+            raise InputError(f'not JSON: {exc}', 'recorder_node', 'run_parameters') from None
+        if not isinstance(run_parameters, dict):
+            raise InputError('must be a JSON object', 'recorder_node', 'run_parameters')
+        mode = p['mode'] or run_parameters.get('mode') or 'lockstep'
+        if mode not in MODES:
+            raise InputError(f'must be one of {MODES}, got {mode!r}', 'recorder_node', 'mode')
+        self.mode = mode
+        self.sim_time = mode != 'realtime'
+        self.run_parameters = run_parameters
+        self.plant_info = None
+        self.stamp = 0                   # ns; the latest /clock in sim time
+        self.state = 'waiting'
+        self._ready_since = None
+        # -- the bag ------------------------------------------------------------------------
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.errors import WriterError
+        from rosbags.typesys import Stores, get_typestore
+        typestore = get_typestore(Stores.ROS2_KILTED)
+        plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3
+        writer = Writer(output, version=Writer.VERSION_LATEST, storage_plugin=plugin)
+        try:
+            writer.open()
+        except (WriterError, OSError) as exc:
+            raise InputError(f'cannot create the bag: {exc}', output) from None
+        self.writer = writer
+        self.output = output
+        depth = p['history_depth']
+        measurement = qos.for_mode(mode, 'measurement')
+        command = qos.for_mode(mode, 'command')
+        # (parameter, type, profile of the publisher); every per-step topic first
+        topics = [('clock_topic', Clock, qos.CLOCK)] if self.sim_time else []
+        topics += [('sensors_topic', Float64MultiArray, measurement),
+                   ('parameters_topic', Float64MultiArray, measurement),
+                   ('region_topic', Int32, measurement),
+                   ('state_topic', Float64MultiArray, measurement),
+                   ('command_topic', Float64MultiArray, command),
+                   ('gust_topic', Float64MultiArray, qos.COMMAND),
+                   ('pilot_topic', Float64MultiArray, qos.COMMAND),
+                   ('status_topic', String, qos.STATUS),
+                   ('info_topic', String, qos.METADATA)]
+        self.connections = {}
+        self._required = []
+        for key, msg_type, profile in topics:
+            name = self._resolve(p[key])
+            self.connections[name] = writer.add_connection(
+                name, _TYPES[msg_type], typestore=typestore,
+                offered_qos_profiles=[_bag_qos(profile)])
+        run_conn = writer.add_connection(
+            '/' + RUN_PARAMETERS_TOPIC, _TYPES[String], typestore=typestore,
+            offered_qos_profiles=[_bag_qos(qos.METADATA)])
+        self.connections[run_conn.topic] = run_conn
+        write = writer.write
+        now = time.time_ns
+        self._counts = {}
+        self._write_custom()
+        write(run_conn, 0 if self.sim_time else now(),
+              serialize_message(String(data=json.dumps(run_parameters))))
+        # -- subscriptions: raw CDR bytes straight into the writer ---------------------------
+        for key, msg_type, profile in topics:
+            name = self._resolve(p[key])
+            conn = self.connections[name]
+            if key == 'clock_topic':
+                callback = self._clock_callback(conn)
+            elif key == 'info_topic':
+                callback = self._info_callback(conn)
+            elif self.sim_time:
+                callback = (lambda data, c=conn: write(c, self.stamp, data))
+            else:
+                callback = (lambda data, c=conn: write(c, now(), data))
+            sub = self.create_subscription(msg_type, name, callback, _deep(profile, depth),
+                                           raw=True)
+            if key in ('sensors_topic', 'parameters_topic', 'region_topic', 'clock_topic'):
+                self._required.append((name, sub))
+        # -- recorder_status (latched JSON), on wall time: sim time may not run yet ----------
+        self.pub_status = self.create_publisher(String, p['recorder_status_topic'],
+                                                qos.METADATA)
+        wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._status_timer = self.create_timer(0.05, self._check_ready, clock=wall)
+        self.create_timer(0.5, self._publish_status, clock=wall)
+        self._publish_status()
+        self.get_logger().info(
+            f'recording {len(topics)} topics to {output} ({p["storage"]}, {mode} mode, '
+            f'{"sim" if self.sim_time else "system"} time stamps)')
+
+    def _resolve(self, topic):
+        return self.resolve_topic_name(topic)
+
+    def _clock_callback(self, conn):
+        write = self.writer.write
+        unpack_le = struct.Struct('<iI').unpack_from
+        unpack_be = struct.Struct('>iI').unpack_from
+
+        def on_clock(data):
+            # CDR: 4-byte encapsulation header (byte 1: 1 = little endian), int32 sec,
+            # uint32 nanosec
+            sec, nsec = (unpack_le if data[1] & 1 else unpack_be)(data, 4)
+            self.stamp = sec * 1_000_000_000 + nsec
+            write(conn, self.stamp, data)
+        return on_clock
+
+    def _info_callback(self, conn):
+        def on_info(data):
+            self.writer.write(conn, self.stamp if self.sim_time else time.time_ns(), data)
+            try:
+                self.plant_info = json.loads(deserialize_message(data, String).data)
+            except (ValueError, TypeError) as exc:
+                self.get_logger().warning(f'plant_info is not JSON: {exc}')
+                return
+            self._write_custom()
+            self.get_logger().info(f'plant_info: model {self.plant_info.get("model")!r}, '
+                                   f'hash {self.plant_info.get("model_hash")}')
+        return on_info
+
+    def _check_ready(self):
+        """'recording' once the plant's per-step publishers are matched and plant_info is in
+        (plus 0.2 s: matching completes on the two sides at different moments)."""
+        matched = all(sub.get_publisher_count() > 0 for _, sub in self._required)
+        if not (matched and self.plant_info is not None):
+            self._ready_since = None
+            return
+        now = time.monotonic()
+        if self._ready_since is None:
+            self._ready_since = now
+        elif now - self._ready_since >= 0.2:
+            self._status_timer.cancel()
+            self.state = 'recording'
+            self.get_logger().info('matched to the plant: recording (recorder_status)')
+            self._publish_status()
+
+    def status(self):
+        """The recorder's state, output and per-topic counts (the recorder_status JSON)."""
+        return {'state': self.state, 'output': self.output, 'storage': self.params['storage'],
+                'mode': self.mode, 'sim_time_ns': self.stamp,
+                'matched': {name: sub.get_publisher_count() for name, sub in self._required},
+                'counts': self.counts()}
+
+    def _publish_status(self):
+        if not self._closed:
+            self.pub_status.publish(String(data=json.dumps(self.status())))
+
+    def _write_custom(self):
+        info = self.plant_info or {}
+        custom = {'model_hash': str(info.get('model_hash', '')),
+                  'model': str(info.get('model', '')),
+                  'run_parameters': json.dumps(self.run_parameters),
+                  'plant_info': json.dumps(info) if info else '',
+                  'mode': self.mode, 'time_source': 'sim' if self.sim_time else 'system'}
+        for key, value in custom.items():
+            self.writer.set_custom_data(CUSTOM_PREFIX + key, value)
+
+    def counts(self):
+        """Messages written so far, per topic."""
+        w = self.writer
+        return {c.topic: w.counts[c.id] for c in w.connections}
+
+    def close(self):
+        """Finish the bag (idempotent): storage index and summary, then ``metadata.yaml``."""
+        if self.writer is None or self._closed:
+            return
+        self._closed = True
+        counts = self.counts()
+        self.writer.set_custom_data(CUSTOM_PREFIX + 'recorder', json.dumps(
+            {'counts': counts, 'closed_wall_time': time.time()}))
+        t0 = time.perf_counter()
+        self.writer.close()
+        self.get_logger().info(
+            f'bag closed in {1e3 * (time.perf_counter() - t0):.0f} ms: {self.output}, '
+            f'{sum(counts.values())} messages ('
+            + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')')
+
+    def destroy_node(self):
+        try:
+            self.close()
+        finally:
+            super().destroy_node()
+
+
+def _quote_json_parameter(argv, name='run_parameters'):
+    """Make ``-p run_parameters:={...}`` a string override.
+
+    rcl parses the value of ``-p name:=value`` as YAML, so an unquoted JSON object is a YAML
+    mapping, which is no parameter value: rcl_init fails ("Couldn't parse parameter override
+    rule").  Quote it as a YAML double-quoted scalar (a JSON string literal is one).
+    """
+    out = list(argv)
+    prefix = f'{name}:='
+    for i in range(1, len(out)):
+        value = out[i][len(prefix):]
+        if out[i - 1] in ('-p', '--param') and out[i].startswith(prefix) \
+                and value.lstrip()[:1] in ('{', '['):
+            out[i] = prefix + json.dumps(value)
+    return out
+
+
+def _use_big_shm_buffers(environ=os.environ):
+    """Point Fast DDS at :data:`_FASTDDS_PROFILE` for this process (before rclpy.init), unless
+    the user has a profile of their own, another RMW is chosen, or ``$AEROSERVO_RECORDER_SHM``
+    is 0."""
+    if environ.get(SHM_ENV, '1') == '0' or environ.get('FASTDDS_DEFAULT_PROFILES_FILE') \
+            or environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') \
+            or not environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith(
+                'rmw_fastrtps'):
+        return None
+    path = os.path.join(tempfile.gettempdir(), f'aeroservo_recorder_fastdds_{os.getuid()}.xml')
+    try:
+        with open(path) as f:
+            current = f.read()
+    except OSError:
+        current = None
+    if current != _FASTDDS_PROFILE:
+        tmp = f'{path}.{os.getpid()}.tmp'
+        with open(tmp, 'w') as f:
+            f.write(_FASTDDS_PROFILE)
+        os.replace(tmp, path)
+    environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
+    return path
+
+
+def main(args=None):
+    import sys
+    _use_big_shm_buffers()
+    if args is None:
+        sys.argv = _quote_json_parameter(sys.argv)
+    else:
+        args = _quote_json_parameter(args)
+    run_node(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    main()

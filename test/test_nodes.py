@@ -1,0 +1,196 @@
+"""The node graph over real DDS: separate processes on an isolated ROS domain."""
+import json
+import os
+import re
+
+import numpy as np
+import pytest
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import SetBool, Trigger
+
+from aeroservo_sim.controllers import GainController
+from aeroservo_sim.database import RuntimeDatabase
+from aeroservo_sim.nodes import qos
+from aeroservo_sim.nodes.rosutil import make_array
+from aeroservo_sim.simulate import Simulator, initial_state, simulate
+from ros_harness import Probe, ros_domain, ros_process, python_cmd, wait_for  # noqa: F401
+
+from conftest import CONNER
+
+G = [[0.0, -0.8, -0.3, 0.0]]          # flap hinge moment from pitch and flap angle [N m/rad]
+DEEP = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def plant(domain, tmp_path, **params):
+    args = ['--ros-args', '-p', f'model:={CONNER}',
+            '-p', f'database:={tmp_path / "db.npz"}', '-p', 'publish_state:=true']
+    for k, v in params.items():
+        args += ['-p', f'{k}:={v}']
+    return ros_process(python_cmd(module='aeroservo_sim.nodes.plant_node', args=args), domain,
+                       tmp_path, name='plant')
+
+
+def controller(domain, tmp_path, spec):
+    args = ['--ros-args', '-p', f'controller:={spec}']
+    return ros_process(python_cmd(module='aeroservo_sim.nodes.controller_node', args=args),
+                       domain, tmp_path, name='controller')
+
+
+def statuses(received):
+    return [json.loads(m.data) for m in list(received)]
+
+
+@pytest.fixture(scope='module')
+def gain_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp('ctrl') / 'gain.yaml'
+    path.write_text(f'type: gain\nG: {G}\n')
+    return str(path)
+
+
+def test_lockstep_gain_loop_reproduces_offline(ros_domain, tmp_path, conner, gain_file):
+    T = 1.5
+    with Probe(ros_domain) as probe:
+        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        with plant(ros_domain, tmp_path, mode='lockstep', duration=T,
+                   start_paused='true') as p, controller(ros_domain, tmp_path, gain_file) as c:
+            assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
+            assert wait_for(lambda: states.__len__() >= 0 and probe.node.count_subscribers(
+                '/state') >= 1, 5.0)
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+        assert p.returncode == 0, p.logs()
+    offline = simulate(conner, 17.447, T, 1e-3, initial={'alpha': 0.01},
+                       controller=GainController(G))
+    got = np.array([m.data for m in states])
+    assert statuses(status)[-1]['state'] == 'finished'
+    assert statuses(status)[-1]['steps'] == offline.steps
+    # the last state published is the final state; bit-identical to the offline loop
+    np.testing.assert_array_equal(got[-1], offline.x[-1])
+    # every state received (reliable, in order) is the offline state of some step, in order
+    k = 0
+    for x in got:
+        while k < len(offline.x) and not np.array_equal(offline.x[k], x):
+            k += 1
+        assert k < len(offline.x), 'a published state does not match the offline run'
+    assert len(got) >= 0.99 * (offline.steps + 1)
+    # and the controller really acted: the open loop differs
+    open_loop = simulate(conner, 17.447, T, 1e-3, initial={'alpha': 0.01})
+    assert np.abs(open_loop.x[-1] - offline.x[-1]).max() > 1e-4
+
+
+def quiet(received, still=0.3, timeout=20.0):
+    """Wait until no more messages arrive for ``still`` seconds."""
+    import time
+    t_end = time.monotonic() + timeout
+    n = -1
+    while len(received) != n and time.monotonic() < t_end:
+        n = len(received)
+        time.sleep(still)
+
+
+def _paused_at(message):
+    return int(re.search(r'step (\d+)', message).group(1))
+
+
+def test_airspeed_change_at_run_time(ros_domain, tmp_path, conner):
+    # pause mid-run, change the airspeed through the parameter service, run on: the plant
+    # continues from the same state with the other airspeed's sub-systems, as the core does
+    T, U1, U2 = 1.0, 17.447, 6.453
+    with Probe(ros_domain) as probe:
+        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+        with plant(ros_domain, tmp_path, mode='lockstep', duration=T,
+                   start_paused='true') as p, controller(ros_domain, tmp_path, 'zero'):
+            assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: len(states) > 200, 30.0), p.logs()
+            k1 = _paused_at(probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=True))
+                            .message)
+            ok, reason = probe.set_parameters('/plant_node', {'speed': U2})['speed']
+            assert ok, reason
+            bad, reason = probe.set_parameters('/plant_node', {'speed': -5.0})['speed']
+            assert not bad                                   # outside the declared range
+            assert probe.get_parameters('/plant_node', ['speed'])['speed'] == U2
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: not p.alive, 60.0), p.logs()
+    db = RuntimeDatabase(conner, 1e-3, speeds=[U1, U2])
+    sim = Simulator(db, U1, 'event')
+    sim.reset(initial_state(conner, sim.sub.states, {'alpha': 0.01}))
+    u = np.zeros(sim.sub.n_inputs)
+    for _ in range(k1):
+        sim.step(u)
+    sim.set_speed(U2)
+    while sim.k < round(T / 1e-3):
+        sim.step(u)
+    np.testing.assert_array_equal(np.array(states[-1].data), sim.x)
+    # the same run without the change ends elsewhere
+    straight = simulate(conner, U1, T, 1e-3, initial={'alpha': 0.01})
+    assert np.abs(straight.x[-1] - sim.x).max() > 1e-4
+
+
+def test_reset_pause_and_single_step(ros_domain, tmp_path, conner):
+    with Probe(ros_domain) as probe:
+        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+        with plant(ros_domain, tmp_path, mode='freerun', start_paused='true') as p:
+            assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
+            for _ in range(3):
+                r = probe.call(Trigger, '/plant_node/step')
+                assert r.success, r.message
+            assert r.message.startswith('step 3,')
+            assert wait_for(lambda: len(states) >= 3, 5.0)
+            offline = simulate(conner, 17.447, 0.003, 1e-3, initial={'alpha': 0.01})
+            np.testing.assert_array_equal(states[-1].data, offline.x[3])
+            # running, then reset: back to the initial state exactly
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: len(states) > 500, 20.0)
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=True))
+            quiet(states)                           # the burst published before the pause
+            r = probe.call(Trigger, '/plant_node/reset')
+            assert r.success
+            n = len(states)
+            r = probe.call(Trigger, '/plant_node/step')
+            assert r.message.startswith('step 1,')
+            assert wait_for(lambda: len(states) > n, 5.0)
+            np.testing.assert_array_equal(states[-1].data, offline.x[1])
+            # stepping while running is refused with a reason
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            r = probe.call(Trigger, '/plant_node/step')
+            assert not r.success and 'pause' in r.message
+
+
+def test_bad_commands_are_rejected_and_counted(ros_domain, tmp_path):
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        cmd = probe.publisher(Float64MultiArray, 'actuator_command', qos.COMMAND)
+        gust = probe.publisher(Float64MultiArray, 'gust', qos.COMMAND)
+        with plant(ros_domain, tmp_path, mode='realtime', status_period=0.1,
+                   stale_command_timeout=0.0) as p:
+            assert wait_for(lambda: cmd.get_subscription_count() > 0 and
+                            gust.get_subscription_count() > 0, 20.0), p.logs()
+            assert wait_for(lambda: status and statuses(status)[-1]['steps'] > 50, 20.0)
+            bad = [(cmd, make_array([1.0, 2.0], ['a', 'b'])), (cmd, make_array([np.nan], ['u'])),
+                   (cmd, make_array([np.inf], ['u'])),
+                   (gust, make_array([1.0, np.nan, 0.0], ['w', 'w_dot', 'w_ddot']))]
+            # one at a time: commands are keep-last-1 (only the newest matters)
+            for i, (pub, msg) in enumerate(bad, start=1):
+                pub.publish(msg)
+                assert wait_for(lambda: statuses(status)[-1]['rejected'] >= i, 10.0), p.logs()
+            cmd.publish(make_array([0.01], ['flap_moment']))        # a good one
+            steps = statuses(status)[-1]['steps']
+            assert wait_for(lambda: statuses(status)[-1]['steps'] > steps + 50, 10.0)
+            assert p.alive
+            assert statuses(status)[-1]['rejected'] == 4
+            assert statuses(status)[-1]['state'] == 'running'
+        log = p.logs()
+        assert 'rejected a message on actuator_command' in log
+        assert 'rejected a message on gust' in log
+        assert 'Traceback' not in log
+
+
+def test_bad_parameter_exits_2_with_message(ros_domain, tmp_path):
+    with plant(ros_domain, tmp_path, mode='warp') as p:
+        assert wait_for(lambda: not p.alive, 30.0)
+    assert p.returncode == 2
+    assert 'mode' in p.stderr() and 'warp' in p.stderr()
+    assert 'Traceback' not in p.stderr()
