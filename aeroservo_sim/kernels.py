@@ -729,7 +729,7 @@ def simulate_compiled(model, speed, duration, dt=1e-3, initial=None, switching='
     computed afterwards, vectorized per region).
     """
     from .database import RuntimeDatabase
-    from .simulate import SimulationResult, initial_state
+    from .simulate import initial_state
 
     if not duration > 0:
         raise ValueError(f'duration must be > 0 s, got {duration}')
@@ -741,10 +741,20 @@ def simulate_compiled(model, speed, duration, dt=1e-3, initial=None, switching='
     if x0 is None:
         x0 = initial_state(model, states, initial, trim_force, speed)
     nsteps = int(round(duration / dt))
-    t = np.arange(nsteps + 1) * dt
     U = input_rows(model, disturbances, sub, nsteps, dt, extra=1)
-    X, R, status, last, events = run(sub, x0, U[:nsteps], switching, model.limits, model.n,
-                                     backend)
+    out = run(sub, x0, U[:nsteps], switching, model.limits, model.n, backend)
+    return result_from_run(model, sub, U, out, switching, speed, dt)
+
+
+def result_from_run(model, sub, U, out, switching, speed, dt):
+    """A :class:`~aeroservo_sim.simulate.SimulationResult` from a :func:`run` result.
+
+    ``U`` holds the inputs of every step and one more row (for the last outputs).
+    """
+    from .simulate import SimulationResult
+    X, R, status, last, events = out
+    states = sub.states
+    t = np.arange(len(U)) * dt
     keep = last + 1
     Uk = U[:keep]
     Y = np.empty((keep, len(sub.outputs)))

@@ -157,7 +157,8 @@ class Simulator:
 
 
 def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
-             disturbances=None, controller=None, database=None, x0=None, trim_force=None):
+             disturbances=None, controller=None, database=None, x0=None, trim_force=None,
+             backend='auto'):
     """Simulate ``model`` at ``speed`` [m/s] for ``duration`` [s].
 
     Parameters
@@ -181,11 +182,25 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     trim_force : array_like, optional
         Start from the static aeroelastic trim under this generalized load.
 
+    backend : {'auto', 'numpy', 'compiled'}
+        ``numpy``: the :class:`Simulator` loop that the ROS plant node runs (a lockstep ROS
+        run reproduces it bit for bit). ``compiled``: the numba kernel of
+        :mod:`aeroservo_sim.kernels` (no controller; equal to the numpy loop to round-off,
+        about 1e-13 relative, and some 50 times faster). ``auto``: compiled when there is no
+        controller and numba is available, else numpy.
+
     Returns
     -------
     SimulationResult
         Truncated at divergence, with ``status = 'diverged'`` (no overflow, no NaN).
     """
+    if backend not in ('auto', 'numpy', 'compiled'):
+        raise ValueError(f"backend must be 'auto', 'numpy' or 'compiled', got {backend!r}")
+    if controller is None and backend != 'numpy':
+        from . import kernels
+        if backend == 'compiled' or (kernels.HAVE_NUMBA and model.scheme == 'switch'):
+            return kernels.simulate_compiled(model, speed, duration, dt, initial, switching,
+                                             disturbances, database, x0, trim_force)
     if not duration > 0:
         raise ValueError(f'duration must be > 0 s, got {duration}')
     db = database if database is not None else RuntimeDatabase(model, dt, speeds=[speed])

@@ -54,6 +54,10 @@ def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, freque
         One summary per speed, in the order given, with key ``speed`` added.
     """
     speeds = [float(u) for u in speeds]
+    from . import kernels
+    if kernels.HAVE_NUMBA and model.scheme == 'switch':
+        return _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching,
+                               initial, processes, progress)
     jobs = [(model, u, duration, dt, one_cycle, frequency, switching, initial) for u in speeds]
     processes = processes or os.cpu_count() or 1
     rows = []
@@ -68,6 +72,34 @@ def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, freque
             rows.append(row)
             if progress:
                 progress(i + 1, len(jobs))
+    return rows
+
+
+def _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching, initial,
+                    processes, progress):
+    """All cases in one parallel compiled kernel (numba threads over the cases)."""
+    from . import kernels
+    from .simulate import initial_state
+    db = RuntimeDatabase(model, dt, speeds=[])
+    subs = [db.get(u) for u in speeds]
+    dist = [one_cycle_flap(model, one_cycle, frequency)] if one_cycle else []
+    nsteps = int(round(duration / dt))
+    U = kernels.input_rows(model, dist, subs[0], nsteps, dt, extra=1)
+    x0 = initial_state(model, subs[0].states, initial)
+    rows = []
+    # in chunks, so that the progress bar moves; each chunk uses every core
+    chunk = max(2 * (processes or os.cpu_count() or 1), 8)
+    for start in range(0, len(subs), chunk):
+        part = subs[start:start + chunk]
+        outs = kernels.run_many(part, x0, U[:nsteps], switching, model.limits, model.n,
+                                workers=processes)
+        for sub, speed, out in zip(part, speeds[start:start + chunk], outs):
+            res = kernels.result_from_run(model, sub, U, out, switching, speed, dt)
+            row = summarize(res).as_dict()
+            row['speed'] = float(speed)
+            rows.append(row)
+        if progress:
+            progress(len(rows), len(subs))
     return rows
 
 

@@ -171,7 +171,8 @@ class SwitchedSystem:
             x = self._evaluate(x, terms, tau)
             cell = list(np.unravel_index(r, self._shape))
             cell[param] = new_cell
-            # put v exactly on the boundary so the new region is unambiguous
+            # the new region follows from the direction of the crossing, not from v(tau),
+            # which round-off may leave a hair on either side of the boundary
             r = int(np.ravel_multi_index(tuple(cell), self._shape))
             remaining -= tau
             if remaining <= 0:

@@ -38,7 +38,7 @@ def reference(conner, db, flap, speed, switching, duration=30.0):
     key = (speed, switching, duration)
     if key not in _REF:
         _REF[key] = simulate(conner, speed, duration, DT, disturbances=flap, database=db,
-                             switching=switching)
+                             switching=switching, backend='numpy')
     return _REF[key]
 
 
@@ -74,7 +74,7 @@ def test_compiled_matches_reference(conner, db, flap, speed, switching):
 @pytest.mark.parametrize('switching', ['event', 'step'])
 def test_divergence_stops_at_the_same_step(conner, db, flap, switching):
     ref = simulate(conner, 25.0, 30.0, DT, disturbances=flap, database=db,
-                   switching=switching)
+                   switching=switching, backend='numpy')
     assert ref.status == 'diverged'
     U = kernels.input_rows(conner, flap, db.get(25.0), 30000, DT)
     np.testing.assert_array_equal(U[:ref.steps + 1], ref.u)
@@ -100,7 +100,7 @@ def test_simulate_compiled_is_simulate(conner, db, flap):
 
 @pytest.mark.parametrize('speed', [17.447, 25.0])
 def test_python_backend_equals_reference_exactly(conner, db, flap, speed):
-    ref = simulate(conner, speed, 5.0, DT, disturbances=flap, database=db)
+    ref = simulate(conner, speed, 5.0, DT, disturbances=flap, database=db, backend='numpy')
     U = kernels.input_rows(conner, flap, db.get(speed), 5000, DT)
     X, R, status, last, events = kernels.run(db.get(speed), ref.x[0], U, 'event',
                                              conner.limits, backend='python')
@@ -123,7 +123,7 @@ assert not kernels.HAVE_NUMBA
 m = load_model(sys.argv[1])
 db = RuntimeDatabase(m, 1e-3, speeds=[17.447])
 d = [one_cycle_flap(m, np.radians(20), 3)]
-ref = simulate(m, 17.447, 2.0, 1e-3, disturbances=d, database=db)
+ref = simulate(m, 17.447, 2.0, 1e-3, disturbances=d, database=db, backend='numpy')
 U = kernels.input_rows(m, d, db.get(17.447), 2000, 1e-3)
 X, R, status, last, events = kernels.run(db.get(17.447), ref.x[0], U, 'event', m.limits)
 assert np.array_equal(X, ref.x) and np.array_equal(R, ref.region), 'differs'

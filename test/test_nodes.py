@@ -139,7 +139,8 @@ def test_reset_pause_and_single_step(ros_domain, tmp_path, conner):
                 assert r.success, r.message
             assert r.message.startswith('step 3,')
             assert wait_for(lambda: len(states) >= 3, 5.0)
-            offline = simulate(conner, 17.447, 0.003, 1e-3, initial={'alpha': 0.01})
+            offline = simulate(conner, 17.447, 0.003, 1e-3, initial={'alpha': 0.01},
+                               backend='numpy')
             np.testing.assert_array_equal(states[-1].data, offline.x[3])
             # running, then reset: back to the initial state exactly
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))

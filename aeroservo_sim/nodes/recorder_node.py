@@ -38,6 +38,7 @@ Errors
 import json
 import os
 import struct
+import sys
 import tempfile
 import time
 
@@ -332,10 +333,11 @@ class RecorderNode(Node):
             {'counts': counts, 'closed_wall_time': time.time()}))
         t0 = time.perf_counter()
         self.writer.close()
-        self.get_logger().info(
-            f'bag closed in {1e3 * (time.perf_counter() - t0):.0f} ms: {self.output}, '
-            f'{sum(counts.values())} messages ('
-            + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')')
+        # print, not the ROS logger: the context is shut down by now (no /rosout)
+        print(f'[recorder_node] bag closed in {1e3 * (time.perf_counter() - t0):.0f} ms: '
+              f'{self.output}, {sum(counts.values())} messages ('
+              + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')',
+              file=sys.stderr, flush=True)
 
     def destroy_node(self):
         try:
@@ -386,7 +388,6 @@ def _use_big_shm_buffers(environ=os.environ):
 
 
 def main(args=None):
-    import sys
     _use_big_shm_buffers()
     if args is None:
         sys.argv = _quote_json_parameter(sys.argv)
