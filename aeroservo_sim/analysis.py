@@ -15,7 +15,8 @@ Classification (the five motions of Conner et al. 1997), in this order:
                    of its first tenth;
     ``decay``      that amplitude ratio is below 0.5, or the settled motion is smaller than
                    ``1e-9`` times the run's initial motion (it has died out);
-    ``harmonic_lco`` a stationary oscillation in which, for every coordinate, the fundamental
+    ``harmonic_lco`` a stationary oscillation in which, for every coordinate that moves
+                   (standard deviation above 1e-6 of the largest), the fundamental
                    (the reference's spectral peak +-15 %) holds at least 99 % of the variance
                    (on the Conner airfoil the 11 Hz LCO gives 0.997 or more, the non-harmonic
                    5 Hz LCO 0.95 ... 0.98);
@@ -140,7 +141,10 @@ def classify(t, ref, status='ok', settle_time=None, initial_scale=None, signals=
     if last < DECAY_RATIO * first or np.std(s) <= 1e-9 * scale:
         return 'decay', f0, 0.0, float('inf')
     group = ref[:, None] if signals is None else np.asarray(signals, float).reshape(len(t), -1)
-    hf = min(_harmonic_fraction(group[sl, i], dt, f0) for i in range(group.shape[1]))
+    # coordinates that hardly move (an actuator at rest) say nothing about the waveform
+    spread = np.std(group[sl], axis=0)
+    moving = [i for i in range(group.shape[1]) if spread[i] > 1e-6 * spread.max()]
+    hf = min(_harmonic_fraction(group[sl, i], dt, f0) for i in moving)
     pm = _periodic_misfit(s, dt, f0)
     if hf >= HARMONIC_FRACTION:
         return 'harmonic_lco', f0, hf, pm

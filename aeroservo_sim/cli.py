@@ -39,6 +39,21 @@ def nonnegative_float(text):
     return value
 
 
+def nonnegative_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'value must be a whole number >= 0, got {text!r}') \
+            from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'value must be a whole number >= 0, got {text!r}')
+    return value
+
+
+def int_list(text):
+    return [nonnegative_int(p) for p in text.split(',') if p.strip()]
+
+
 def range_spec(text):
     """``START:STOP:N`` -> ndarray of N values from START to STOP inclusive."""
     parts = text.split(':')
@@ -170,6 +185,8 @@ def cmd_flutter(args):
                 f = '-' if p['flutter_frequency'] is None else f'{p["flutter_frequency"]:.3f}'
                 print(f'{p["value"]:12.4g} {u:>20s} {f:>15s}')
         return 0
+    if args.controller:
+        return _closed_loop_flutter(args, model, speeds)
     results = flutter_analysis(model, speeds)
     if args.plot:
         from .plots import flutter_figure
@@ -185,6 +202,52 @@ def cmd_flutter(args):
             f = '-' if r['flutter_frequency'] is None else f'{r["flutter_frequency"]:.3f}'
             print(f'{r["name"]:>14s} {u:>20s} {f:>15s}')
     return 0
+
+
+def _controller(args, model):
+    """The controller named by --controller, sized for the model (None without one)."""
+    from .controllers import load_controller
+    if not getattr(args, 'controller', None):
+        return None
+    return load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt)
+
+
+def _closed_loop_flutter(args, model, speeds):
+    from .closedloop import closed_loop_flutter, delay_sweep
+    ctrl = _controller(args, model)
+    try:
+        if args.delays is not None:
+            rows = delay_sweep(model, args.dt, ctrl, args.delays, speeds)
+            out = {'controller': args.controller, 'dt': args.dt, 'delays': rows}
+            if args.plot:
+                from .plots import delay_sweep_figure
+                delay_sweep_figure(rows, args.plot)
+            _print_json_or_table(args, out, rows, ('delay_steps', 'flutter_speed',
+                                                   'flutter_frequency'))
+            return 0
+        regions = []
+        for r, reg in enumerate(model.regions):
+            u, f = closed_loop_flutter(model, args.dt, ctrl, speeds, r, args.delay)
+            regions.append({'name': reg.name, 'flutter_speed': u, 'flutter_frequency': f})
+    except ValueError as exc:
+        raise InputError(str(exc), args.controller) from None
+    out = {'model': model.name, 'controller': args.controller, 'dt': args.dt,
+           'delay_steps': args.delay, 'regions': regions}
+    _print_json_or_table(args, out, regions, ('name', 'flutter_speed', 'flutter_frequency'))
+    return 0
+
+
+def _print_json_or_table(args, out, rows, keys):
+    if args.json:
+        print(json.dumps(out))
+        return
+    print(' '.join(f'{k:>20s}' for k in keys))
+    for row in rows:
+        cells = []
+        for k in keys:
+            v = row[k]
+            cells.append(f'{"-" if v is None else (f"{v:.3f}" if isinstance(v, float) else v):>20}')
+        print(' '.join(cells))
 
 
 def _disturbances(args, model):
@@ -211,7 +274,8 @@ def cmd_simulate(args):
     try:
         result = simulate(model, args.speed, args.duration, args.dt,
                           initial=dict(args.initial or []), switching=args.switching,
-                          disturbances=_disturbances(args, model))
+                          disturbances=_disturbances(args, model),
+                          controller=_controller(args, model))
     except ValueError as exc:
         raise InputError(str(exc), '--initial' if 'initial' in str(exc) else None) from None
     summary = summarize(result, args.settle_time)
@@ -312,6 +376,15 @@ def build_parser():
                    help='airspeeds to scan [m/s] (default 1:60 in 0.25 m/s steps)')
     f.add_argument('--sweep', type=name_range, metavar='NAME=START:STOP:N',
                    help='sweep a model parameter (e.g. K_beta=0:5:101), nominal region')
+    f.add_argument('--controller', metavar='FILE_OR_CLASS',
+                   help='close the loop (a linear controller: zero, gain or state_space '
+                        'file): the sampled closed loop at --dt')
+    f.add_argument('--dt', type=positive_float, default=1e-3,
+                   help='sample time of the closed loop [s] (1e-3)')
+    f.add_argument('--delay', type=nonnegative_int, default=0, metavar='STEPS',
+                   help='transport delay of the command in the closed loop [steps]')
+    f.add_argument('--delays', type=int_list, metavar='D1,D2,...',
+                   help='closed-loop flutter speed for each delay [steps] (nominal region)')
     f.set_defaults(func=cmd_flutter)
 
     s = sub.add_parser('simulate', help='time response at one airspeed')
@@ -329,6 +402,8 @@ def build_parser():
                    help='1-cosine gust: peak [m/s], gust length [m], delay [s]')
     s.add_argument('--switching', choices=('step', 'event'), default='event',
                    help='region switching at step boundaries or at the located event')
+    s.add_argument('--controller', metavar='FILE_OR_CLASS',
+                   help="close the loop: 'zero', a controller YAML file or 'module:Class'")
     s.add_argument('--settle-time', type=nonnegative_float, metavar='T0',
                    help='start of the settled part for RMS [s] (default: half the run)')
     s.add_argument('--out', metavar='FILE', help='write the time histories (.csv or .npz)')

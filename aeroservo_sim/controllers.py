@@ -28,10 +28,102 @@ import yaml
 
 from .errors import InputError
 
-__all__ = ['ZeroController', 'GainController', 'StateSpaceController', 'load_controller',
-           'CONTROLLER_TYPES']
+__all__ = ['ZeroController', 'GainController', 'StateSpaceController', 'ScheduledGain',
+           'LoopImperfections', 'load_controller', 'CONTROLLER_TYPES']
 
-CONTROLLER_TYPES = ('zero', 'gain', 'state_space')
+CONTROLLER_TYPES = ('zero', 'gain', 'state_space', 'scheduled_gain', 'class')
+LOOP_KEYS = ('delay_steps', 'sensor_noise', 'noise_seed', 'command_limit', 'rate_limit')
+
+
+class ScheduledGain:
+    """A gain matrix scheduled on a nonlinear parameter measured by the sensors (seed eq. 5).
+
+    ``v = c . y``; the gain ``G_i`` of the interval of ``v`` between ``breakpoints`` is used
+    (``len(gains) == len(breakpoints) + 1``), e.g. one gain inside a freeplay band and another
+    outside it.
+    """
+
+    def __init__(self, coefficients, breakpoints, gains, n_outputs, n_inputs, dt=None,
+                 source='<scheduled_gain>'):
+        self.c = np.asarray(coefficients, float).reshape(-1)
+        self.breakpoints = np.asarray(breakpoints, float).reshape(-1)
+        self.gains = [np.atleast_2d(np.asarray(g, float)) for g in gains]
+        if self.c.size != n_outputs:
+            raise InputError(f'has {self.c.size} entries; expected {n_outputs} (one per sensor)',
+                             source, 'coefficients')
+        if np.any(np.diff(self.breakpoints) <= 0) or not np.all(np.isfinite(self.breakpoints)):
+            raise InputError('must be finite and strictly increasing', source, 'breakpoints')
+        if len(self.gains) != self.breakpoints.size + 1:
+            raise InputError(f'needs {self.breakpoints.size + 1} gains for '
+                             f'{self.breakpoints.size} breakpoints', source, 'gains')
+        for i, g in enumerate(self.gains):
+            if g.shape != (n_inputs, n_outputs) or not np.all(np.isfinite(g)):
+                raise InputError(f'has shape {g.shape} but should be ({n_inputs}, {n_outputs}) '
+                                 f'and finite', source, f'gains[{i}]')
+
+    def reset(self):
+        pass
+
+    def gain_for(self, y):
+        return self.gains[int(np.searchsorted(self.breakpoints, self.c @ y, side='right'))]
+
+    def step(self, t, y):
+        return self.gain_for(y) @ y
+
+
+class LoopImperfections:
+    """Wraps a controller with what a real loop adds: sensor noise, command limits and a
+    transport delay.
+
+    Order each step: ``y + noise`` -> inner law -> deflection limit (clip to
+    +-``command_limit``) -> rate limit (at most ``rate_limit * dt`` from the previous command)
+    -> delay line of ``delay_steps`` steps -> command. The noise is Gaussian with standard
+    deviation ``sensor_noise`` (one per sensor, or one for all), seeded (``noise_seed``), so
+    runs are reproducible; ``reset`` restarts the noise sequence.
+    """
+
+    def __init__(self, inner, n_outputs, n_inputs, dt, delay_steps=0, sensor_noise=None,
+                 noise_seed=0, command_limit=None, rate_limit=None, source='<controller>'):
+        if not (isinstance(delay_steps, int) and not isinstance(delay_steps, bool)
+                and delay_steps >= 0):
+            raise InputError(f'must be a whole number >= 0, got {delay_steps!r}', source,
+                             'delay_steps')
+        noise = np.zeros(n_outputs) if sensor_noise is None else np.broadcast_to(
+            np.asarray(sensor_noise, float), (n_outputs,)).copy()
+        if np.any(noise < 0) or not np.all(np.isfinite(noise)):
+            raise InputError('must be finite and >= 0', source, 'sensor_noise')
+        for name, v in (('command_limit', command_limit), ('rate_limit', rate_limit)):
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise InputError(f'must be > 0, got {v!r}', source, name)
+        self.inner, self.n_inputs, self.dt = inner, n_inputs, dt
+        self.delay_steps, self.noise, self.seed = delay_steps, noise, int(noise_seed)
+        self.command_limit, self.rate_limit = command_limit, rate_limit
+        self.reset()
+
+    def reset(self):
+        self.inner.reset()
+        self.rng = np.random.default_rng(self.seed)
+        self.previous = np.zeros(self.n_inputs)
+        self.line = [np.zeros(self.n_inputs) for _ in range(self.delay_steps)]
+
+    def linear_form(self):
+        """The inner law's linear form (limits and noise are left out of linear analysis)."""
+        return self.inner.linear_form()
+
+    def step(self, t, y):
+        if np.any(self.noise):
+            y = y + self.noise * self.rng.standard_normal(y.shape)
+        u = np.asarray(self.inner.step(t, y), float).reshape(self.n_inputs)
+        if self.command_limit is not None:
+            u = np.clip(u, -self.command_limit, self.command_limit)
+        if self.rate_limit is not None:
+            du = self.rate_limit * self.dt
+            u = np.clip(u, self.previous - du, self.previous + du)
+        self.previous = u
+        if self.delay_steps:
+            self.line.append(u)
+            u = self.line.pop(0)
+        return u
 
 
 class ZeroController:
@@ -39,6 +131,12 @@ class ZeroController:
 
     def __init__(self, n_outputs, n_inputs, dt=None):
         self.n_inputs = n_inputs
+        self.n_outputs = n_outputs
+
+    def linear_form(self):
+        """Discrete ``(Ac, Bc, Cc, Dc)`` of this (linear) law, for closed-loop analysis."""
+        return (np.zeros((0, 0)), np.zeros((0, self.n_outputs)), np.zeros((self.n_inputs, 0)),
+                np.zeros((self.n_inputs, self.n_outputs)))
 
     def reset(self):
         pass
@@ -58,6 +156,10 @@ class GainController:
         if not np.all(np.isfinite(G)):
             raise InputError('contains NaN or Inf', source, 'G')
         self.G = G
+
+    def linear_form(self):
+        ny = self.G.shape[1]
+        return (np.zeros((0, 0)), np.zeros((0, ny)), np.zeros((self.G.shape[0], 0)), self.G)
 
     def reset(self):
         pass
@@ -82,6 +184,9 @@ class StateSpaceController:
                 raise InputError('contains NaN or Inf', source, name)
         self.Ac, self.Bc, self.Cc, self.Dc = Ac, Bc, Cc, Dc
         self.reset()
+
+    def linear_form(self):
+        return self.Ac, self.Bc, self.Cc, self.Dc
 
     def reset(self):
         self.xc = np.zeros(self.Ac.shape[0])
@@ -146,12 +251,22 @@ def _from_file(path, n_outputs, n_inputs, dt):
     kind = data.get('type')
     allowed = {'zero': {'type'}, 'gain': {'type', 'G'},
                'state_space': {'type', 'Ac', 'Bc', 'Cc', 'Dc'},
+               'scheduled_gain': {'type', 'coefficients', 'breakpoints', 'gains'},
                'class': {'type', 'class', 'options'}}
+    allowed = {k: v | set(LOOP_KEYS) | {'description'} for k, v in allowed.items()}
     if kind not in allowed:
         raise InputError(f"must be one of {sorted(allowed)}, got {kind!r}", path, 'type')
     unknown = sorted(set(data) - allowed[kind])
     if unknown:
         raise InputError(f'unknown key(s) {unknown} for type {kind}', path)
+    inner = _base_from_file(data, kind, path, n_outputs, n_inputs, dt)
+    loop = {k: data[k] for k in LOOP_KEYS if k in data}
+    if not loop:
+        return inner
+    return LoopImperfections(inner, n_outputs, n_inputs, dt, source=path, **loop)
+
+
+def _base_from_file(data, kind, path, n_outputs, n_inputs, dt):
     if kind == 'zero':
         return ZeroController(n_outputs, n_inputs, dt)
     if kind == 'gain':
@@ -160,6 +275,15 @@ def _from_file(path, n_outputs, n_inputs, dt):
         mats = [_matrix(data, k, path) for k in ('Ac', 'Bc', 'Cc', 'Dc')]
         return StateSpaceController(*mats, n_outputs=n_outputs, n_inputs=n_inputs, dt=dt,
                                     source=path)
+    if kind == 'scheduled_gain':
+        for key in ('coefficients', 'breakpoints', 'gains'):
+            if key not in data:
+                raise InputError(f'missing key {key!r}', path, key)
+        try:
+            return ScheduledGain(data['coefficients'], data['breakpoints'], data['gains'],
+                                 n_outputs, n_inputs, dt, source=path)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f'not numbers: {exc}', path) from None
     options = data.get('options') or {}
     if not isinstance(options, dict):
         raise InputError('must be a mapping', path, 'options')

@@ -4,7 +4,7 @@ import os
 import numpy as np
 
 __all__ = ['flutter_figure', 'parameter_sweep_figure', 'time_history_figure',
-           'response_sweep_figure', 'save']
+           'response_sweep_figure', 'delay_sweep_figure', 'save']
 
 _ANGLE_UNITS = ('rad',)
 
@@ -152,5 +152,24 @@ def response_sweep_figure(rows, path, flutter_speed, experiment=None, coordinate
     ax.legend(fontsize=7, ncol=3)
     ax.grid(alpha=0.3)
     axes[0].set_title('RMS amplitude after transients vs airspeed')
+    fig.tight_layout()
+    save(fig, path)
+
+
+def delay_sweep_figure(rows, path, open_loop=None):
+    """Closed-loop flutter speed vs transport delay."""
+    plt = _plt()
+    d = np.array([r['delay_steps'] for r in rows])
+    dt = rows[0]['delay_s'] / rows[0]['delay_steps'] if rows[0]['delay_steps'] else None
+    u = np.array([np.nan if r['flutter_speed'] is None else r['flutter_speed'] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.plot(d, u, 'o-')
+    if open_loop:
+        ax.axhline(open_loop, color='k', ls='--', lw=0.8, label=f'open loop {open_loop:.2f} m/s')
+        ax.legend()
+    ax.set_xlabel('transport delay [steps]' + (f' (1 step = {dt * 1e3:g} ms)' if dt else ''))
+    ax.set_ylabel('closed-loop flutter speed [m/s]')
+    ax.set_title('Closed-loop stability boundary vs loop delay')
+    ax.grid(alpha=0.3)
     fig.tight_layout()
     save(fig, path)

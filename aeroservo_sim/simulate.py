@@ -77,9 +77,10 @@ def initial_state(model, states, values=None, trim_force=None, speed=None):
 def one_cycle_flap(model, amplitude, frequency=5.0, channel=None):
     """The seed's initial disturbance: a one-cycle flap oscillation of ``amplitude`` [rad].
 
-    Realized as a one-cycle sine hinge moment on the flap input channel whose amplitude is the
-    nominal hinge stiffness times ``amplitude`` (so ``amplitude`` is the quasi-static flap
-    angle it would produce), at ``frequency`` [Hz].
+    Realized as a one-cycle sine on an input channel (default the first: the hinge moment of
+    the Conner model, the servo command of the actuated one) whose amplitude would hold the flap
+    at ``amplitude`` statically (``u = amplitude / (K^-1 f)_flap`` with the nominal stiffness
+    K and the channel's force column f), at ``frequency`` [Hz].
     """
     if channel is None:
         channel = model.inputs[0].name if model.inputs else None
@@ -87,8 +88,12 @@ def one_cycle_flap(model, amplitude, frequency=5.0, channel=None):
         raise ValueError('the model has no input channel to apply a one-cycle flap oscillation')
     f = next(i.force for i in model.inputs if i.name == channel)
     K = model.regions[model.nominal_region].K
-    stiffness = float(f @ K @ f) / float(f @ f)
-    return PilotInput(channel, 'one_cycle', amplitude * stiffness, 0.0, frequency=frequency)
+    static = np.linalg.solve(K, f)                 # coordinates per unit of the channel
+    dofs = ((model.raw or {}).get('aerodynamics') or {}).get('dofs') or {}
+    names = model.coordinate_names
+    flap = names.index(dofs['flap']) if dofs.get('flap') in names else \
+        int(np.argmax(np.abs(static)))
+    return PilotInput(channel, 'one_cycle', amplitude / static[flap], 0.0, frequency=frequency)
 
 
 class Simulator:

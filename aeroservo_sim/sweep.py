@@ -15,18 +15,23 @@ EXPERIMENT_CSV = os.path.join(os.path.dirname(__file__), 'data', 'conner1997_exp
 
 
 def _one_case(args):
-    model, speed, duration, dt, amplitude, frequency, switching, initial = args
+    model, speed, duration, dt, amplitude, frequency, switching, initial, controller = args
     dist = [one_cycle_flap(model, amplitude, frequency)] if amplitude else []
     db = RuntimeDatabase(model, dt, speeds=[speed])
+    ctrl = None
+    if controller is not None:
+        from .controllers import load_controller
+        ctrl = load_controller(controller, len(model.outputs), len(model.inputs), dt)
     result = simulate(model, speed, duration, dt, initial=initial, switching=switching,
-                      disturbances=dist, database=db)
+                      disturbances=dist, database=db, controller=ctrl)
     row = summarize(result).as_dict()
     row['speed'] = float(speed)
     return row
 
 
 def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, frequency=3.0,
-                   switching='event', initial=None, processes=None, progress=None):
+                   switching='event', initial=None, processes=None, progress=None,
+                   controller=None):
     """Simulate at each airspeed and summarize (regime, RMS, frequency).
 
     Parameters
@@ -47,6 +52,8 @@ def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, freque
         Worker processes (default: all cores).
     progress : callable, optional
         ``progress(done, total)`` after each case.
+    controller : str, optional
+        A controller spec (``zero``, a controller file, ``module:Class``): closed-loop runs.
 
     Returns
     -------
@@ -55,10 +62,11 @@ def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, freque
     """
     speeds = [float(u) for u in speeds]
     from . import kernels
-    if kernels.HAVE_NUMBA and model.scheme == 'switch':
+    if kernels.HAVE_NUMBA and model.scheme == 'switch' and controller is None:
         return _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching,
                                initial, processes, progress)
-    jobs = [(model, u, duration, dt, one_cycle, frequency, switching, initial) for u in speeds]
+    jobs = [(model, u, duration, dt, one_cycle, frequency, switching, initial, controller)
+            for u in speeds]
     processes = processes or os.cpu_count() or 1
     rows = []
     if processes == 1 or len(jobs) == 1:

@@ -22,8 +22,8 @@ G = [[0.0, -0.8, -0.3, 0.0]]          # flap hinge moment from pitch and flap an
 DEEP = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def plant(domain, tmp_path, **params):
-    args = ['--ros-args', '-p', f'model:={CONNER}',
+def plant(domain, tmp_path, model=CONNER, **params):
+    args = ['--ros-args', '-p', f'model:={model}',
             '-p', f'database:={tmp_path / "db.npz"}', '-p', 'publish_state:=true']
     for k, v in params.items():
         args += ['-p', f'{k}:={v}']
@@ -195,3 +195,30 @@ def test_bad_parameter_exits_2_with_message(ros_domain, tmp_path):
     assert p.returncode == 2
     assert 'mode' in p.stderr() and 'warp' in p.stderr()
     assert 'Traceback' not in p.stderr()
+
+
+def test_lockstep_flutter_suppression_over_topics_matches_offline(ros_domain, tmp_path):
+    # the actuated airfoil at 26 m/s (above the open-loop flutter speed) with the LQG law of
+    # examples/design_flutter_suppression.py, over ROS in lockstep: bit-identical to offline
+    import os
+    from aeroservo_sim.controllers import load_controller
+    from aeroservo_sim.model import load_model
+    from conftest import ROOT
+    model_file = os.path.join(ROOT, 'config', 'models', 'conner_actuated.yaml')
+    lqg = os.path.join(ROOT, 'config', 'controllers', 'flutter_suppression.yaml')
+    model = load_model(model_file)
+    T = 1.0
+    with Probe(ros_domain) as probe:
+        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+        with plant(ros_domain, tmp_path, model=model_file, mode='lockstep', duration=T,
+                   speed=26.0, start_paused='true') as p, \
+                controller(ros_domain, tmp_path, lqg) as c:
+            assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+        assert p.returncode == 0, p.logs()
+    offline = simulate(model, 26.0, T, 1e-3, initial={'alpha': 0.01},
+                       controller=load_controller(lqg, 4, 1, 1e-3))
+    np.testing.assert_array_equal(np.array(states[-1].data), offline.x[-1])
+    open_loop = simulate(model, 26.0, T, 1e-3, initial={'alpha': 0.01})
+    assert np.abs(open_loop.x[-1, 1]) > 2 * np.abs(offline.x[-1, 1])   # it did something
