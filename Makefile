@@ -20,7 +20,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q test
 
 demo: $(STAMP)
-	$(BIN)/aeroservo-sim demo
+	$(BIN)/aeroservo-sim demo --duration $(or $(DURATION),10)
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py

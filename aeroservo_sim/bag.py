@@ -7,8 +7,10 @@ machine without ROS 2.
 times ``t`` [s] (the bag timestamps: sim time in lockstep / freerun, system time in realtime
 mode), the values as a NumPy array (``(N, m)`` for Float64MultiArray, ``(N,)`` for Int32 and
 Clock) or a list (String; JSON decoded where possible), and the channel names (the layout
-label, else ``plant_info``).  Exact duplicates (same time stamp, same bytes, as the plant's
-resend of its first lockstep request produces) are dropped and counted.
+label, else ``plant_info``).  On the plant's own topics, exact duplicates (same time stamp,
+same bytes: the plant's resend of its first lockstep request) are dropped and counted.
+Commands (``actuator_command``, ``gust``, ``pilot_command``) come from other processes and
+are stamped with the latest ``/clock`` at their arrival: the stamp may be one step late.
 
 :func:`analyze_bag` computes the same summary as ``aeroservo-sim simulate --json`` from the
 recorded sensors: the coordinates are the displacement sensors named like the model's
@@ -28,6 +30,11 @@ __all__ = ['BagData', 'TopicData', 'read_bag', 'analyze_bag', 'bag_series', 'CUS
 #: Prefix of aeroservo_sim's keys in the rosbag2 ``custom_data`` (see recorder_node).
 CUSTOM_PREFIX = 'aeroservo_sim.'
 _ARRAY = 'std_msgs/msg/Float64MultiArray'
+# Topics of the plant, whose exact duplicates (same stamp and bytes) are resends of a lockstep
+# request.  Not the commands: a command is stamped with the latest /clock when it arrives, and
+# the plant's next /clock may overtake it (another publisher), so two equal commands (the zero
+# controller) can share a stamp without being duplicates.
+_DEDUP = ('/clock', 'clock', 'sensors', 'nonlinear_parameters', 'region', 'state')
 
 
 @dataclass
@@ -243,7 +250,7 @@ def read_bag(path):
         st = np.asarray(stamps[topic], dtype=np.int64)
         # exact duplicates (same stamp, same bytes) right after each other
         keep = np.ones(len(msgs), bool)
-        for i in range(1, len(msgs)):
+        for i in range(1, len(msgs) if topic.lstrip('/') in _DEDUP else 0):
             if st[i] == st[i - 1] and msgs[i] == msgs[i - 1]:
                 keep[i] = False
         if not keep.all():

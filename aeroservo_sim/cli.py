@@ -434,6 +434,8 @@ def _extend_parser(sub):
     except ImportError:
         return
     cli_ros.register(sub)
+    from . import cli_bag
+    cli_bag.register(sub)
 
 
 def main(argv=None):

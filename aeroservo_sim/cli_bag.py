@@ -83,13 +83,9 @@ def bag_figure(series, summary, path, title=''):
             ax.set_title('time histories (dotted: start of the settled part)', fontsize=10)
         if i == len(names) - 1:
             ax.set_xlabel('time t [s]')
-        if region is not None and n == 'beta' and series.get('region_names'):
-            # which side of the freeplay the flap is on, as a faint strip at the bottom
-            ax2 = ax.twinx()
-            ax2.step(t, region, where='post', lw=0.6, color='C2', alpha=0.6)
-            ax2.set_yticks(range(len(series['region_names'])))
-            ax2.set_yticklabels(series['region_names'], fontsize=7, color='C2')
-            ax2.set_ylim(-0.5, 3 * len(series['region_names']))
+        if region is not None and i == len(names) - 1:
+            ax.text(0.01, 0.02, f'{summary.get("region_switches", 0)} region switches',
+                    transform=ax.transAxes, fontsize=8, color='0.3')
     # -- phase planes ------------------------------------------------------------------------
     planes = []
     if 'beta' in names:
@@ -139,7 +135,9 @@ def bag_figure(series, summary, path, title=''):
         if x.size >= 16 and np.any(x != x[0]):
             f, pxx = welch(x - x.mean(), fs=1.0 / dt, nperseg=min(x.size, 4096))
             sel = (f > 0) & (f <= fmax)
-            ax.semilogy(f[sel], np.maximum(pxx[sel], 1e-30), lw=0.8, color='C0')
+            p = np.maximum(pxx[sel], 1e-300)
+            ax.semilogy(f[sel], p, lw=0.8, color='C0')
+            ax.set_ylim(p.max() * 1e-10, p.max() * 10)    # ten decades below the peak
         if f0 > 0:
             ax.axvline(f0, color='C3', ls='--', lw=0.8, label=f'{f0:.2f} Hz')
             ax.legend(fontsize=7, loc='upper right')

@@ -32,6 +32,16 @@ def register(sub):
     r.add_argument('--json', action='store_true', help='print the final status as JSON')
     r.set_defaults(func=cmd_run)
 
+    d = sub.add_parser('demo', help='the main job in one command: the 3-node closed loop on the '
+                                    'Conner airfoil over DDS, recorded, summarized and plotted')
+    d.add_argument('--duration', type=positive_float, default=10.0, metavar='SIM_SECONDS',
+                   help='sim time [s] (10)')
+    d.add_argument('--speed', type=positive_float, default=17.447, metavar='U',
+                   help='airspeed [m/s] (17.447: the nearly harmonic 11 Hz LCO)')
+    d.add_argument('--out', default='out/demo', metavar='DIR',
+                   help='folder for the bag, the plot and the node logs (out/demo)')
+    d.set_defaults(func=cmd_demo)
+
 
 def _overrides(args):
     plant = {'mode': args.mode, 'duration': float(args.duration), 'start_paused': True}
@@ -72,8 +82,15 @@ def cmd_run(args):
         nodes.append('recorder_node')
         overrides['recorder_node'] = {'output': os.path.abspath(args.record),
                                       'storage': args.storage, 'use_sim_time': True,
+                                      'mode': args.mode,
                                       'run_parameters': json.dumps(overrides['plant_node'])}
-    graph = Graph(overrides, args.params, nodes, log_dir=args.log_dir)
+    env = None
+    if args.record:
+        # larger Fast DDS shared-memory buffers for every node: a recorder starved of CPU
+        # otherwise loses samples (measured: ~180 of 60001 steps in a 60 s run)
+        from .nodes.recorder_node import fastdds_environment
+        env = fastdds_environment()
+    graph = Graph(overrides, args.params, nodes, log_dir=args.log_dir, env=env)
     watcher = StatusWatcher()
     quiet = args.json
 
@@ -108,3 +125,31 @@ def cmd_run(args):
             print(f'  bag: {args.record}')
     bad = status is None or why in ('interrupted',) or why.startswith('no status')
     return 1 if bad and why != 'interrupted' else (130 if why == 'interrupted' else 0)
+
+
+def cmd_demo(args):
+    """run --record, then analyze --plot: what a new user sees first."""
+    import argparse
+    import time
+    from .cli_bag import cmd_analyze
+    # keep the demo's DDS traffic on this machine unless the user chose otherwise
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    stamp = time.strftime('%Y%m%d-%H%M%S')
+    os.makedirs(args.out, exist_ok=True)
+    bag = os.path.join(args.out, f'bag_{stamp}')
+    png = os.path.join(args.out, f'demo_{stamp}.png')
+    print(f'aeroservo-sim demo: plant, controller and disturbance nodes in lockstep over DDS, '
+          f'Conner airfoil with freeplay at {args.speed:g} m/s for {args.duration:g} s of sim '
+          f'time; recording to {bag}')
+    run = argparse.Namespace(mode='lockstep', duration=args.duration, speed=args.speed,
+                             params=None, model=None, controller=None, initial=None, gust=None,
+                             record=bag, storage='mcap',
+                             log_dir=os.path.join(args.out, f'logs_{stamp}'), json=False)
+    code = cmd_run(run)
+    if code != 0:
+        print(f'the run failed (exit {code}); node logs in {run.log_dir}', file=sys.stderr)
+        return code
+    print()
+    code = cmd_analyze(argparse.Namespace(bag=bag, json=False, plot=png, settle_time=None))
+    print(f'\nplot: {png}\nbag:  {bag}  (ros2 bag info {bag} in a ROS 2 install)')
+    return code

@@ -99,6 +99,7 @@ class RuntimeDatabase:
         self.dt = float(dt)
         self._sets = {}
         self.build_seconds = 0.0
+        self.rebuilt = False
         for u in (model.speeds if speeds is None else speeds):
             self.get(u)
 
@@ -153,12 +154,13 @@ class RuntimeDatabase:
         """
         db = cls.__new__(cls)
         db.model, db.dt, db._sets, db.build_seconds = model, float(dt), {}, 0.0
+        db.rebuilt = False
         try:
             stored = _read(path)
         except DatabaseError:
             if strict:
                 raise
-            return cls(model, dt)
+            return cls._rebuilt(model, dt)
         meta = stored['meta']
         for field, want in (('format_version', FORMAT_VERSION),
                             ('model_hash', model.content_hash), ('dt', float(dt))):
@@ -166,7 +168,7 @@ class RuntimeDatabase:
                 if strict:
                     raise DatabaseError(f'is {meta.get(field)!r} but the model needs {want!r}',
                                         str(path), field)
-                return cls(model, dt)
+                return cls._rebuilt(model, dt)
         for i, u in enumerate(meta['speeds']):
             try:
                 arrays = {key: stored[f's{i}_{key}'] for key in _ARRAYS}
@@ -184,13 +186,19 @@ class RuntimeDatabase:
         return db
 
     @classmethod
+    def _rebuilt(cls, model, dt):
+        db = cls(model, dt)
+        db.rebuilt = True
+        return db
+
+    @classmethod
     def open(cls, path, model, dt, speeds=None):
         """Load ``path`` if it matches, else build; add missing ``speeds``; save if changed."""
         db = cls.load(path, model, dt)
         before = set(db.speeds)
         for u in (model.speeds if speeds is None else speeds):
             db.get(u)
-        if set(db.speeds) != before or not os.path.exists(path):
+        if db.rebuilt or set(db.speeds) != before or not os.path.exists(path):
             db.save(path)
         return db
 

@@ -28,7 +28,7 @@ def _ros_value(value):
     if isinstance(value, (list, tuple)):
         return '[' + ','.join(_ros_value(v) for v in value) + ']'
     if isinstance(value, str):
-        return value
+        return json.dumps(value)      # rcl reads -p values as YAML: a JSON string is one
     return repr(value)
 
 
@@ -136,6 +136,9 @@ class StatusWatcher:
         self.latest = None
         self.received = threading.Event()
         self.node.create_subscription(String, topic, self._on_status, STATUS)
+        from .nodes.qos import METADATA
+        self.recorder = None
+        self.node.create_subscription(String, 'recorder_status', self._on_recorder, METADATA)
         from std_srvs.srv import SetBool
         self._pause = self.node.create_client(SetBool, '/plant_node/pause')
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -148,6 +151,12 @@ class StatusWatcher:
             while self.context.ok():
                 self.executor.spin_once(timeout_sec=0.1)
         except Exception:  # shutting down
+            pass
+
+    def _on_recorder(self, msg):
+        try:
+            self.recorder = json.loads(msg.data)
+        except ValueError:
             pass
 
     def _on_status(self, msg):
@@ -188,6 +197,12 @@ def wait_for_run(graph, watcher, duration, progress=None, connect_timeout=60.0):
             return None, 'plant_node exited before it started'
         if time.monotonic() - t0 > connect_timeout:
             return None, f'no status from plant_node within {connect_timeout:.0f} s'
+        time.sleep(0.05)
+    while 'recorder_node' in graph.procs and (watcher.recorder or {}).get('state') != 'recording':
+        if not graph.alive('recorder_node'):
+            return watcher.latest, 'recorder_node exited before it was ready'
+        if time.monotonic() - t0 > connect_timeout:
+            return watcher.latest, 'recorder_node not ready'
         time.sleep(0.05)
     if not watcher.resume():
         return watcher.latest, 'could not start the plant (pause service)'

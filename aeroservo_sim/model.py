@@ -515,7 +515,10 @@ def _aerodynamics(r, a, names, base_dir):
         r.mapping(a, 'aerodynamics', required=('file', 'reference_length'))
         ref = r.number(a['reference_length'], 'aerodynamics.reference_length', positive=True)
         path = os.path.join(base_dir, r.text(a['file'], 'aerodynamics.file'))
-        k, Q, Qg, extra = _read_gaf_table(path, len(names))
+        try:
+            k, Q, Qg, extra = _read_gaf_table(path, len(names))
+        except ModelError as exc:     # name the model file and field, then the table's problem
+            r.fail('aerodynamics.file', str(exc))
         k_max = float(k[-1])
     else:
         r.fail('aerodynamics.type', f"must be 'theodorsen', 'tabulated' or 'none', got {kind!r}")

@@ -8,6 +8,7 @@ The controller's time is ``k * dt`` for the k-th sensor message since start or r
 in lockstep is exactly the plant's sim time.
 """
 import json
+import math
 
 import numpy as np
 from rclpy.node import Node
@@ -17,7 +18,7 @@ from std_srvs.srv import Trigger
 from ..controllers import load_controller
 from ..errors import InputError
 from . import qos
-from .rosutil import array_from_msg, declare, make_array, run_node
+from .rosutil import array_view_from_msg, declare, make_array, run_node
 
 __all__ = ['ControllerNode', 'main']
 
@@ -74,7 +75,7 @@ class ControllerNode(Node):
     def _on_sensors(self, msg):
         if self.controller is None:
             return
-        y = array_from_msg(msg, self._shape[0])
+        y = array_view_from_msg(msg, self._shape[0])   # no copy: rclpy does not reuse msg
         if y is None:
             self.rejected += 1
             self.get_logger().warning(f'rejected a sensor message of {len(msg.data)} values',
@@ -87,11 +88,12 @@ class ControllerNode(Node):
                                     throttle_duration_sec=1.0)
             return
         self.k += 1
-        if u.size != self._shape[1] or not np.all(np.isfinite(u)):
+        values = u.tolist()     # for a few values faster than np.isfinite + rosutil.set_data
+        if len(values) != self._shape[1] or not all(map(math.isfinite, values)):
             self.get_logger().warning('the control law returned a bad command; not sent',
                                       throttle_duration_sec=1.0)
             return
-        self._msg.data = u.tolist()
+        self._msg.data = values
         self.pub.publish(self._msg)
 
     def _srv_reset(self, request, response):

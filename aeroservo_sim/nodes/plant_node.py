@@ -14,6 +14,7 @@ Modes (parameter ``mode``, fixed at start):
 
 See the README for topics, parameters and services.
 """
+import bisect
 import json
 import os
 import time
@@ -31,12 +32,83 @@ from ..errors import InputError
 from ..model import load_model
 from ..simulate import Simulator, initial_state
 from . import qos
-from .rosutil import array_from_msg, declare, make_array, run_node, sim_time_msg
+from .rosutil import (JitterStats, array_from_msg, array_view_from_msg, declare, make_array,
+                      run_node, set_sim_time)
 
 __all__ = ['PlantNode', 'main', 'MODES']
 
 MODES = ('realtime', 'lockstep', 'freerun')
 _FREERUN_BATCH = 200
+
+
+class _FastStep:
+    """:class:`Simulator` ``outputs`` / ``parameters`` / ``step`` with less Python overhead.
+
+    The hot path of the node (~10 us of numpy-call overhead per step saved). The arithmetic is
+    exactly the Simulator's (:meth:`Simulator.step`, :meth:`SwitchedSystem.step`): the same
+    numpy expressions on the same arrays, pre-indexed per region, so the states are bit-identical.
+    The region lookup uses ``bisect_right`` on the breakpoints, which is ``np.searchsorted(...,
+    side='right')`` for floats (NaN included), and the limit check compares Python floats.
+    A step that crosses a region boundary with event switching (located inside the step) is
+    left to ``Simulator.step`` itself, as is everything for the ``interpolate`` scheme.
+    Rebuild it after ``Simulator.set_speed`` (the sub-systems change).
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+        s = sim.sub
+        self.plain = not sim.engine.interpolate
+        self.event = sim.switching == 'event'
+        regions = range(s.Ad.shape[0]) if self.plain else ()
+        self.Ad = [s.Ad[r] for r in regions]
+        self.Bd = [s.Bd[r] for r in regions]
+        self.cd = [s.cd[r] for r in regions]
+        self.C = [s.C[r] for r in regions]
+        self.D = [s.D[r] for r in regions]
+        self.y0 = [s.y0[r] for r in regions]
+        self.Cv = s.Cv
+        self.bp = [np.asarray(b, float).tolist() for b in s.breakpoints]
+        self.shape = tuple(s.grid_shape)
+        self.n = sim.model.n
+        self.limits = np.broadcast_to(np.asarray(sim.model.limits, float), (self.n,)).tolist()
+
+    def outputs(self, u):
+        sim = self.sim
+        if not self.plain:
+            return sim.outputs(u)
+        r = sim.region
+        return self.C[r] @ sim.x + self.D[r] @ u + self.y0[r]
+
+    def parameters(self):
+        return self.Cv @ self.sim.x
+
+    def _region(self, v):
+        if not self.shape:
+            return 0
+        flat = 0
+        for i, bp in enumerate(self.bp):
+            flat = flat * self.shape[i] + bisect.bisect_right(bp, v[i])
+        return flat
+
+    def step(self, u):
+        sim = self.sim
+        if not self.plain or sim.status != 'ok':
+            return sim.step(u)
+        r = sim.region
+        x1 = self.Ad[r] @ sim.x + self.Bd[r] @ u + self.cd[r]
+        r1 = self._region((self.Cv @ x1).tolist())
+        if r1 != r and self.event:
+            return sim.step(u)          # a boundary inside the step: the exact event step
+        if not x1 @ x1 < 1e24:
+            sim.status = 'diverged'
+            return sim.status
+        for value, limit in zip(x1[:self.n].tolist(), self.limits):
+            if not abs(value) <= limit:
+                sim.status = 'diverged'
+                return sim.status
+        sim.x, sim.region = x1, r1
+        sim.k += 1
+        return sim.status
 
 
 def _default_model():
@@ -133,6 +205,10 @@ class PlantNode(Node):
             raise InputError(str(exc), 'plant_node', 'initial') from None
         self.nc = self.sim.n_control
         self.n_inputs = self.sim.sub.n_inputs
+        self._fast = _FastStep(self.sim)
+        self._u = np.zeros(self.n_inputs)          # the inputs, refilled every step
+        self._u_control = self._u[:self.nc]
+        self._u_gust = self._u[self.nc:self.nc + 3]
         self.command = np.zeros(self.nc)
         self.pilot = np.zeros(self.nc)
         self.gust = np.zeros(3)
@@ -145,8 +221,7 @@ class PlantNode(Node):
         self._last_warning = {}
         self.finished = False
         self._last_command_wall = None
-        self._periods = []
-        self._last_tick = None
+        self._jitter = JitterStats(p['dt'])
         labels = self.sim.sub.outputs
         # -- publishers and subscriptions ---------------------------------------------------
         self.pub_sensors = self.create_publisher(Float64MultiArray, p['sensors_topic'],
@@ -176,6 +251,8 @@ class PlantNode(Node):
         self._msg_params = make_array(np.zeros(len(self.sim.sub.Cv)),
                                       [q.name for q in self.model.nonlinear_parameters])
         self._msg_state = make_array(np.zeros(self.sim.sub.n_states), self.sim.sub.states)
+        self._msg_clock = Clock()
+        self._msg_region = Int32()
         self._publish_info()
         # -- timers -------------------------------------------------------------------------
         self.create_timer(p['status_period'], self._publish_status)
@@ -211,37 +288,41 @@ class PlantNode(Node):
         self.pub_info.publish(String(data=json.dumps(info)))
 
     def _inputs(self):
-        u = np.zeros(self.n_inputs)
-        u[:self.nc] = self.command + self.pilot
+        # one preallocated vector, refilled in place (the Simulator keeps no reference to it)
+        np.add(self.command, self.pilot, out=self._u_control)
         if self.has_gust:
-            u[self.nc:self.nc + 3] = self.gust
-        return u
+            self._u_gust[:] = self.gust
+        return self._u
 
     def _publish_outputs(self):
+        # Preallocated messages. /clock goes first: a recorder stamps the other topics with
+        # the latest /clock. For these few values tolist() + the data setter is faster than
+        # rosutil.set_data (0.3 vs 0.7 us).
         sim = self.sim
         if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=sim_time_msg(sim.t)))
-        self._msg_sensors.data = sim.outputs(self._inputs()).tolist()
+            set_sim_time(self._msg_clock.clock, sim.t)
+            self.pub_clock.publish(self._msg_clock)
+        self._msg_sensors.data = self._fast.outputs(self._inputs()).tolist()
         self.pub_sensors.publish(self._msg_sensors)
-        self._msg_params.data = sim.parameters().tolist()
+        self._msg_params.data = self._fast.parameters().tolist()
         self.pub_params.publish(self._msg_params)
-        self.pub_region.publish(Int32(data=int(sim.region)))
+        self._msg_region.data = int(sim.region)
+        self.pub_region.publish(self._msg_region)
         if self.pub_state is not None:
             self._msg_state.data = sim.x.tolist()
             self.pub_state.publish(self._msg_state)
 
     def status(self):
-        jitter = np.abs(np.asarray(self._periods) - self.params['dt']) * 1e6 \
-            if self._periods else np.zeros(1)
+        jitter = self._jitter
+        p50, p99 = jitter.percentile([50, 99])     # 1 us histogram: O(1) per tick
         return {'state': ('diverged' if self.sim.status == 'diverged' else
                           'stopped' if self.sim.status != 'ok' else
                           'finished' if self.finished else
                           'paused' if self.paused else 'running'),
                 'sim_time': self.sim.t, 'steps': self.sim.k, 'speed': self.sim.speed,
                 'region': self.model.region_names[self.sim.region],
-                'jitter_p50_us': float(np.percentile(jitter, 50)),
-                'jitter_p99_us': float(np.percentile(jitter, 99)),
-                'jitter_max_us': float(jitter.max()), **self.counters}
+                'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': jitter.max_us,
+                'periods': jitter.count, **self.counters}
 
     def _publish_status(self):
         self.pub_status.publish(String(data=json.dumps(self.status())))
@@ -251,7 +332,7 @@ class PlantNode(Node):
         """One step with the current inputs; False once the run cannot go on."""
         if self.sim.status != 'ok' or self.finished:
             return False
-        if self.sim.step(self._inputs()) != 'ok':
+        if self._fast.step(self._inputs()) != 'ok':
             self.get_logger().error(f'diverged at t = {self.sim.t:.4f} s '
                                     f'(a coordinate passed its limit); stepping stopped')
             self._publish_status()
@@ -275,16 +356,10 @@ class PlantNode(Node):
 
     def _on_tick(self):
         now = time.perf_counter()
-        if self._last_tick is not None:
-            period = now - self._last_tick
-            self._periods.append(period)
-            if len(self._periods) > 200000:
-                del self._periods[:100000]
-            missed = int(round(period / self.params['dt'])) - 1
-            if missed > 0:
-                self.counters['missed'] += missed
-                self.counters['overruns'] += 1
-        self._last_tick = now
+        missed = self._jitter.tick(now)
+        if missed > 0:
+            self.counters['missed'] += missed
+            self.counters['overruns'] += 1
         if self.paused:
             return
         stale = self.params['stale_command_timeout']
@@ -371,7 +446,7 @@ class PlantNode(Node):
                                       f'({self.counters["rejected"]} rejected so far)')
 
     def _on_command(self, msg):
-        u = array_from_msg(msg, self.nc)
+        u = array_view_from_msg(msg, self.nc)     # no copy: a received message is not reused
         if u is None:
             self._reject(self.params['command_topic'],
                          f'expected {self.nc} finite value(s), got {len(msg.data)}'
@@ -404,6 +479,7 @@ class PlantNode(Node):
             if prm.name == 'speed':
                 try:
                     self.sim.set_speed(float(prm.value))
+                    self._fast = _FastStep(self.sim)
                 except (ValueError, TypeError) as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
                 self.get_logger().info(f'airspeed now {self.sim.speed} m/s')

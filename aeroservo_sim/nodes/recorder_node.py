@@ -363,6 +363,24 @@ def _quote_json_parameter(argv, name='run_parameters'):
     return out
 
 
+def fastdds_environment():
+    """Environment that gives a process the recorder's large shared-memory buffers.
+
+    The recorder applies it to itself; a graph that records should give it to *every* node
+    (the sender's segment matters as well as the receiver's queue): with the recorder alone,
+    180 of 60000 steps were lost in a 60 s lockstep run, none with all nodes.
+
+    Returns
+    -------
+    dict
+        ``{'FASTDDS_DEFAULT_PROFILES_FILE': path}``, or ``{}`` if not applicable (a profile of
+        the user's, another RMW, ``$AEROSERVO_RECORDER_SHM=0``).
+    """
+    env = dict(os.environ)
+    path = _use_big_shm_buffers(env)
+    return {'FASTDDS_DEFAULT_PROFILES_FILE': path} if path else {}
+
+
 def _use_big_shm_buffers(environ=os.environ):
     """Point Fast DDS at :data:`_FASTDDS_PROFILE` for this process (before rclpy.init), unless
     the user has a profile of their own, another RMW is chosen, or ``$AEROSERVO_RECORDER_SHM``
@@ -387,8 +405,28 @@ def _use_big_shm_buffers(environ=os.environ):
     return path
 
 
+def _no_python_signal_exceptions():
+    """Keep SIGINT / SIGTERM from raising inside a bag write (before rclpy.init).
+
+    rclpy's handlers (installed by ``rclpy.init``, which this leaves alone) shut the context
+    down and then chain to the handler found at init time; for SIGINT that is Python's
+    ``default_int_handler``, which raises KeyboardInterrupt wherever the main thread is, e.g.
+    half-way through writing a record into the mcap chunk (measured: a bag whose index points
+    past its data, "Truncated record").  With a no-op handler underneath, a signal only ends
+    the spin, and one arriving while the bag is being closed (after rclpy restored these
+    handlers) is ignored; SIGKILL remains the way to force an end.
+    """
+    import signal
+
+    def ignore(signum, frame):
+        pass
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, ignore)
+
+
 def main(args=None):
     _use_big_shm_buffers()
+    _no_python_signal_exceptions()
     if args is None:
         sys.argv = _quote_json_parameter(sys.argv)
     else:

@@ -34,8 +34,8 @@ except ImportError:  # rclpy older than Jazzy
     EventsExecutor = None
 
 __all__ = [
-    'array_from_msg', 'declare', 'labels_from_msg', 'make_array', 'make_executor', 'set_data',
-    'sim_time_msg', 'spin',
+    'JitterStats', 'array_from_msg', 'array_view_from_msg', 'declare', 'labels_from_msg',
+    'make_array', 'make_executor', 'set_data', 'set_sim_time', 'sim_time_msg', 'spin',
 ]
 
 #: Environment variable overriding the executor choice of :func:`make_executor`.
@@ -158,6 +158,112 @@ def array_from_msg(msg, n=None, *, topic=None, strict=False):
     return None
 
 
+def array_view_from_msg(msg, n=None):
+    """Like :func:`array_from_msg` (non-strict) but without the copy: the hot-path reader.
+
+    Returns a float64 view of ``msg.data`` (shares its memory; a received message is a fresh
+    object that rclpy does not reuse, so the view can be kept), or None if the
+    length is not ``n`` or a value is NaN or infinite.  For a few values the check runs on the
+    Python floats, which is several times faster than ``np.isfinite(...).all()``.
+
+    Parameters
+    ----------
+    msg : std_msgs.msg.Float64MultiArray
+    n : int, optional
+        Required number of values; None accepts any length.
+
+    Returns
+    -------
+    numpy.ndarray or None
+    """
+    data = msg.data
+    if n is not None and len(data) != n:
+        return None
+    if len(data) <= 16:
+        for value in data:
+            if not _isfinite(value):
+                return None
+        values = np.frombuffer(data, dtype=np.float64)
+    else:
+        values = np.frombuffer(data, dtype=np.float64)
+        if not np.isfinite(values).all():
+            return None
+    return values
+
+
+_isfinite = math.isfinite
+
+
+class JitterStats:
+    """Period statistics of a periodic callback, kept in O(1) per tick.
+
+    ``tick(now)`` records the interval since the previous tick: its jitter ``|interval -
+    period|`` goes into a histogram of 1 us bins (up to ``max_us``, beyond that into the last
+    bin; the exact maximum is kept separately), an interval of ``m`` periods counts ``m - 1``
+    missed periods and one overrun.  :meth:`summary` reads p50 / p99 from the histogram (to
+    1 us) in well under a millisecond, however long the run - unlike sorting a list of every
+    period, which took milliseconds inside a 1 ms timer callback.
+
+    Parameters
+    ----------
+    period : float
+        Nominal period [s].
+    max_us : int
+        Histogram range [us].
+    """
+
+    def __init__(self, period, max_us=20_000):
+        self.period = float(period)
+        self._top = int(max_us)
+        self.reset()
+
+    def reset(self):
+        """Forget every recorded tick."""
+        self._hist = np.zeros(self._top + 1, dtype=np.int64)
+        self.count = 0
+        self.max_us = 0.0
+        self.missed = 0
+        self.overruns = 0
+        self.last = None
+
+    def tick(self, now):
+        """Record a callback at time ``now`` [s]; return the missed periods of this interval."""
+        last, self.last = self.last, now
+        if last is None:
+            return 0
+        interval = now - last
+        jitter_us = abs(interval - self.period) * 1e6
+        b = int(jitter_us)
+        self._hist[b if b < self._top else self._top] += 1
+        self.count += 1
+        if jitter_us > self.max_us:
+            self.max_us = jitter_us
+        missed = int(round(interval / self.period)) - 1
+        if missed > 0:
+            self.missed += missed
+            self.overruns += 1
+            return missed
+        return 0
+
+    def percentile(self, q, _cumulative=None):
+        """The q-th percentile(s) of the jitter [us] (bin centre; 0 before two ticks)."""
+        qs = np.atleast_1d(np.asarray(q, dtype=float))
+        if not self.count:
+            out = np.zeros(qs.size)
+        else:
+            cumulative = np.cumsum(self._hist) if _cumulative is None else _cumulative
+            bins = np.searchsorted(cumulative, qs / 100.0 * (self.count - 1), side='right')
+            out = np.where(bins < self._top, np.minimum(bins + 0.5, self.max_us), self.max_us)
+        return float(out[0]) if np.ndim(q) == 0 else out.tolist()
+
+    def summary(self):
+        """``jitter_p50_us``, ``jitter_p99_us``, ``jitter_max_us``, ``missed``, ``overruns``,
+        ``ticks``."""
+        p50, p99 = self.percentile([50, 99])
+        return {'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': self.max_us, 'missed': self.missed,
+                'overruns': self.overruns, 'ticks': self.count}
+
+
 def declare(node, name, default, description, *, read_only=False, range=None, integer=False):
     """Declare a statically typed parameter with a descriptor and return its value.
 
@@ -230,6 +336,25 @@ def sim_time_msg(t_seconds):
         raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
     sec, nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
+
+
+def set_sim_time(msg, t_seconds):
+    """Fill a preallocated ``builtin_interfaces/Time`` in place (as :func:`sim_time_msg`).
+
+    Parameters
+    ----------
+    msg : builtin_interfaces.msg.Time
+    t_seconds : float
+
+    Returns
+    -------
+    builtin_interfaces.msg.Time
+        ``msg``.
+    """
+    if not t_seconds >= 0.0 or math.isinf(t_seconds):
+        raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
+    msg.sec, msg.nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
+    return msg
 
 
 def make_executor(context=None, kind=None):

@@ -1,0 +1,439 @@
+"""Benchmarks of the real plant / controller nodes over DDS, with same-run baselines.
+
+``realtime``
+    ``plant_node`` with ``mode:=realtime`` (1 kHz) as a separate process; the figures come
+    from its ``plant_status`` JSON: achieved rate (steps per wall second between two status
+    messages), missed periods (``missed`` counter over the same window, divided by the
+    periods that elapsed), period jitter p50 / p99 / max (the plant's own statistics, over
+    every period since its timer started).
+``bare_timer``
+    The baseline for ``realtime``: a separate process with a bare rclpy timer at the same
+    period, publishing the same messages as the plant (sensors, nonlinear parameters: same
+    Float64MultiArray sizes; region: Int32; same QoS), with the same executor, measured the
+    same way (it publishes the same status fields).
+``lockstep``
+    ``plant_node`` and ``controller_node`` with ``mode:=lockstep`` as two processes; steps
+    per second from the plant status over a window after a warm-up.
+``bare_pingpong``
+    The baseline for ``lockstep``: ``bench/ros_baselines.measure_bare_pingpong`` with
+    ``n_out`` = number of sensors and ``n_in`` = number of commands (one topic each way).
+
+Each graph runs on its own ``ROS_DOMAIN_ID`` in 100..119 (flock-reserved, same protocol as
+``test/ros_harness.py``), with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. Lockstep and
+ping-pong runs are interleaved (``rounds``) so that both see the same machine load.
+
+Usage::
+
+    python bench/ros_plant.py [--quick] [--json] [--only realtime|lockstep]
+"""
+import argparse
+import contextlib
+import fcntl
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HERE = os.path.dirname(os.path.abspath(__file__))
+for _p in (ROOT, HERE):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+import rclpy  # noqa: E402
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+from std_msgs.msg import Float64MultiArray, Int32, String  # noqa: E402
+
+import ros_baselines  # noqa: E402
+from aeroservo_sim.nodes import qos as qos_profiles  # noqa: E402
+
+__all__ = ['measure_realtime', 'measure_bare_timer_like_plant', 'measure_lockstep',
+           'measure_lockstep_vs_pingpong', 'run_all']
+
+MODEL = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')
+GAIN = [[0.0, -0.8, -0.3, 0.0]]          # as test/test_nodes.py
+N_SENSORS, N_PARAMS, N_COMMANDS = 4, 1, 1  # the Conner model (checked against plant_info)
+DOMAINS = range(100, 120)
+_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'aeroservo_ros_domains')
+
+
+@contextlib.contextmanager
+def reserve_domain():
+    """Reserve a free domain id in 100..119 (flock, as test/ros_harness.py)."""
+    os.makedirs(_LOCK_DIR, exist_ok=True)
+    n = len(DOMAINS)
+    for i in range(n):
+        domain_id = DOMAINS[(os.getpid() + i) % n]
+        fd = os.open(os.path.join(_LOCK_DIR, f'{domain_id}.lock'), os.O_CREAT | os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue
+        try:
+            yield domain_id
+        finally:
+            os.close(fd)
+        return
+    raise RuntimeError(f'no free ROS domain in {DOMAINS}')
+
+
+def _work_dir():
+    path = os.path.join(tempfile.gettempdir(), f'aeroservo_bench_{os.getuid()}')
+    os.makedirs(path, exist_ok=True)
+    return path
+
+
+def _env(domain_id, extra=None):
+    env = dict(os.environ)
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0',
+               ROS_LOG_DIR=os.path.join(_work_dir(), 'ros_log'),
+               PYTHONPATH=os.pathsep.join(filter(None, [ROOT, env.get('PYTHONPATH')])))
+    env.update(extra or {})
+    return env
+
+
+class _Proc:
+    """A child process in its own session, output to a log file, always stopped."""
+
+    def __init__(self, cmd, env, name):
+        self.name = name
+        self.log = os.path.join(_work_dir(), f'{name}_{os.getpid()}.log')
+        with open(self.log, 'wb') as f:
+            self.proc = subprocess.Popen(cmd, env=env, stdout=f, stderr=subprocess.STDOUT,
+                                         stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def tail(self, n=2000):
+        with open(self.log, errors='replace') as f:
+            return f'--- {self.name}:\n' + f.read()[-n:]
+
+    def stop(self):
+        return ros_baselines._stop(self.proc)
+
+
+def _node_cmd(module, params):
+    args = ['--ros-args']
+    for k, v in params.items():
+        args += ['-p', f'{k}:={v}']
+    return [sys.executable, '-m', module, *args]
+
+
+def _plant_params(mode, **extra):
+    p = {'model': MODEL, 'mode': mode,
+         'database': os.path.join(_work_dir(), 'conner_dt0.001.npz')}
+    p.update(extra)
+    return p
+
+
+class StatusListener:
+    """Subscribe to a status topic (JSON String) on a domain, in a background thread.
+
+    ``samples`` is a list of ``(receipt perf_counter, dict)``.
+    """
+
+    def __init__(self, domain_id, topic='plant_status'):
+        self.domain_id, self.topic = domain_id, topic
+        self.samples = []
+        self._stop = threading.Event()
+
+    def __enter__(self):
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.node = rclpy.create_node('bench_status_listener', context=self.context)
+        self.node.create_subscription(
+            String, self.topic,
+            lambda m: self.samples.append((time.perf_counter(), json.loads(m.data))),
+            qos_profiles.STATUS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+        return self
+
+    def _spin(self):
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def wait(self, predicate, timeout, procs=()):
+        """Wait until ``predicate(last status)`` holds; return the (t, status) sample."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.samples and predicate(self.samples[-1][1]):
+                return self.samples[-1]
+            for p in procs:
+                if p.proc.poll() is not None:
+                    raise RuntimeError(f'{p.name} exited early:\n{p.tail()}')
+            time.sleep(0.01)
+        raise RuntimeError(f'timed out waiting for {self.topic}:\n'
+                           + '\n'.join(p.tail() for p in procs))
+
+
+def _window(listener, duration, warmup, procs, timeout=60.0):
+    """Status samples at the start and end of a measurement window of ``duration`` s."""
+    first = listener.wait(lambda s: s['steps'] > 0, timeout, procs)
+    time.sleep(warmup)
+    n0 = len(listener.samples)
+    start = listener.wait(lambda s: len(listener.samples) > n0, 10.0, procs)
+    time.sleep(duration)
+    n1 = len(listener.samples)
+    end = listener.wait(lambda s: len(listener.samples) > n1, 10.0, procs)
+    return first, start, end
+
+
+def _realtime_stats(start, end, dt):
+    (t0, s0), (t1, s1) = start, end
+    wall = t1 - t0
+    return {'rate_hz': (s1['steps'] - s0['steps']) / wall,
+            'missed_fraction': (s1['missed'] - s0['missed']) / (wall / dt),
+            'overruns': s1['overruns'] - s0['overruns'],
+            'jitter_us': {'p50': s1['jitter_p50_us'], 'p99': s1['jitter_p99_us'],
+                          'max': s1['jitter_max_us']},
+            'window_s': wall, 'steps': s1['steps'] - s0['steps']}
+
+
+# ---------------------------------------------------------------------------------------------
+def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=None):
+    """The plant node alone in realtime mode; see the module docstring.
+
+    Returns
+    -------
+    dict
+        ``rate_hz``, ``missed_fraction``, ``overruns``, ``jitter_us`` {p50, p99, max},
+        ``window_s``, ``steps``, ``loadavg`` (1 min, at the end).
+    """
+    with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
+        plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
+            'realtime', dt=dt, status_period=status_period)), _env(domain_id, env), 'rt_plant')
+        try:
+            _, start, end = _window(listener, duration, warmup, [plant])
+        finally:
+            rc = plant.stop()
+    out = _realtime_stats(start, end, dt)
+    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration)
+    return out
+
+
+def measure_bare_timer_like_plant(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5,
+                                  env=None):
+    """The realtime baseline: a bare timer process publishing the plant's messages."""
+    with reserve_domain() as domain_id, StatusListener(domain_id, 'bare_status') as listener:
+        cmd = [sys.executable, os.path.abspath(__file__), '--bare-timer-peer',
+               '--period', repr(dt), '--status-period', repr(status_period)]
+        bare = _Proc(cmd, _env(domain_id, env), 'bare_timer')
+        try:
+            _, start, end = _window(listener, duration, warmup, [bare])
+        finally:
+            rc = bare.stop()
+    out = _realtime_stats(start, end, dt)
+    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration)
+    return out
+
+
+def run_bare_timer_peer(period, status_period):
+    """The bare timer process (runs until SIGINT): the plant's publications, nothing else.
+
+    Jitter statistics are kept exactly as the plant node keeps them (1 us histogram).
+    """
+    from aeroservo_sim.nodes.rosutil import JitterStats, make_array, set_data, spin
+
+    def make_node():
+        node = rclpy.create_node('bare_timer')
+        pubs = [node.create_publisher(Float64MultiArray, name, qos_profiles.MEASUREMENT)
+                for name in ('sensors', 'nonlinear_parameters')]
+        pub_region = node.create_publisher(Int32, 'region', qos_profiles.MEASUREMENT)
+        pub_status = node.create_publisher(String, 'bare_status', qos_profiles.STATUS)
+        msgs = [make_array(np.zeros(N_SENSORS)), make_array(np.zeros(N_PARAMS))]
+        region = Int32()
+        y = np.zeros(N_SENSORS)
+        stats = JitterStats(period)
+        st = {'steps': 0}
+
+        def tick():
+            stats.tick(time.perf_counter())
+            y[0] = st['steps']
+            set_data(msgs[0], y)
+            pubs[0].publish(msgs[0])
+            set_data(msgs[1], y[:N_PARAMS])
+            pubs[1].publish(msgs[1])
+            region.data = st['steps'] % 3
+            pub_region.publish(region)
+            st['steps'] += 1
+
+        def status():
+            pub_status.publish(String(data=json.dumps(
+                {'steps': st['steps'], **stats.summary()})))
+
+        node.create_timer(status_period, status)
+        node.create_timer(period, tick)
+        return node
+
+    spin(make_node)
+
+
+def measure_lockstep(duration=10.0, controller='zero', warmup=1.0, publish_state=False,
+                     status_period=0.2, env=None):
+    """Plant + controller processes in lockstep; steps per second over the window.
+
+    Parameters
+    ----------
+    controller : str
+        ``'zero'`` or ``'gain'`` (the static gain of test/test_nodes.py) or a controller spec.
+    env : dict, optional
+        Extra environment for both processes (e.g. ``AEROSERVO_EXECUTOR``).
+    """
+    if controller == 'gain':
+        spec = os.path.join(_work_dir(), 'gain.yaml')
+        with open(spec, 'w') as f:
+            f.write(f'type: gain\nG: {GAIN}\n')
+    else:
+        spec = controller
+    with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
+        plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
+            'lockstep', status_period=status_period,
+            publish_state=str(bool(publish_state)).lower())), _env(domain_id, env),
+            'ls_plant')
+        ctrl = _Proc(_node_cmd('aeroservo_sim.nodes.controller_node',
+                               {'controller': spec, 'mode': 'lockstep'}),
+                     _env(domain_id, env), 'ls_controller')
+        try:
+            first, (t0, s0), (t1, s1) = _window(listener, duration, warmup, [plant, ctrl])
+        finally:
+            rc_plant, rc_ctrl = plant.stop(), ctrl.stop()
+    wall = t1 - t0
+    return {'steps_per_s': (s1['steps'] - s0['steps']) / wall, 'window_s': wall,
+            'steps': s1['steps'] - s0['steps'], 'timeouts': s1['timeouts'],
+            'rejected': s1['rejected'], 'controller': controller,
+            'publish_state': publish_state, 'exit_codes': [rc_plant, rc_ctrl],
+            'loadavg': os.getloadavg()[0]}
+
+
+def measure_lockstep_vs_pingpong(rounds=3, duration=10.0, controllers=('zero', 'gain'),
+                                 log=print):
+    """Interleave lockstep runs and bare ping-pongs; medians and per-round ratios."""
+    rows = []
+    for i in range(rounds):
+        row = {}
+        log(f'  round {i + 1}/{rounds}: bare ping-pong {N_SENSORS}->{N_COMMANDS} doubles')
+        pp = ros_baselines.measure_bare_pingpong(duration, n_out=N_SENSORS, n_in=N_COMMANDS,
+                                                 qos='reliable', executor='events')
+        row['bare_pingpong_hz'] = pp['round_trips_per_s']
+        row['bare_pingpong_rtt_us'] = pp['rtt_us']
+        for c in controllers:
+            log(f'  round {i + 1}/{rounds}: lockstep plant + {c} controller')
+            ls = measure_lockstep(duration, controller=c)
+            row[f'lockstep_{c}_hz'] = ls['steps_per_s']
+            row[f'lockstep_{c}_timeouts'] = ls['timeouts']
+        row['loadavg'] = os.getloadavg()[0]
+        rows.append(row)
+    out = {'rounds': rows, 'bare_pingpong_hz': float(np.median(
+        [r['bare_pingpong_hz'] for r in rows]))}
+    for c in controllers:
+        vals = [r[f'lockstep_{c}_hz'] for r in rows]
+        out[f'lockstep_{c}_hz'] = float(np.median(vals))
+        out[f'lockstep_{c}_vs_pingpong'] = float(np.median(
+            [r[f'lockstep_{c}_hz'] / r['bare_pingpong_hz'] for r in rows]))
+    out['lockstep_hz'] = out[f'lockstep_{controllers[0]}_hz']
+    out['lockstep_vs_pingpong'] = out[f'lockstep_{controllers[0]}_vs_pingpong']
+    return out
+
+
+def measure_realtime_vs_bare(duration=60.0, rounds=1, log=print):
+    """Plant realtime and the bare timer, alternated ``rounds`` times (same run)."""
+    rows = []
+    for i in range(rounds):
+        log(f'  round {i + 1}/{rounds}: bare timer ({duration:g} s)')
+        bare = measure_bare_timer_like_plant(duration)
+        log(f'  round {i + 1}/{rounds}: plant realtime ({duration:g} s)')
+        rt = measure_realtime(duration)
+        rows.append({'bare': bare, 'plant': rt})
+    med = lambda f: float(np.median([f(r) for r in rows]))  # noqa: E731
+    return {
+        'rounds': rows,
+        'rt_rate_hz': med(lambda r: r['plant']['rate_hz']),
+        'rt_jitter_p50_us': med(lambda r: r['plant']['jitter_us']['p50']),
+        'rt_jitter_p99_us': med(lambda r: r['plant']['jitter_us']['p99']),
+        'rt_jitter_max_us': med(lambda r: r['plant']['jitter_us']['max']),
+        'rt_missed_fraction': med(lambda r: r['plant']['missed_fraction']),
+        'rt_overruns': med(lambda r: r['plant']['overruns']),
+        'bare_timer_rate_hz': med(lambda r: r['bare']['rate_hz']),
+        'bare_timer_jitter_p50_us': med(lambda r: r['bare']['jitter_us']['p50']),
+        'bare_timer_jitter_p99_us': med(lambda r: r['bare']['jitter_us']['p99']),
+        'bare_timer_jitter_max_us': med(lambda r: r['bare']['jitter_us']['max']),
+        'bare_timer_missed_fraction': med(lambda r: r['bare']['missed_fraction']),
+        'rt_jitter_p99_vs_bare': med(lambda r: r['plant']['jitter_us']['p99']
+                                     / max(r['bare']['jitter_us']['p99'], 1e-9)),
+    }
+
+
+def machine():
+    import importlib.metadata as md
+    out = {'cpus': os.cpu_count(), 'python': platform.python_version(),
+           'processor': platform.processor() or platform.machine(),
+           'loadavg': list(os.getloadavg()),
+           'rmw': os.environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')}
+    for dist in ('rclpy', 'numpy'):
+        try:
+            out[dist] = md.version(dist)
+        except md.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def run_all(quick=False, only=None, log=print):
+    """Every ROS plant benchmark; one flat-ish dict (see bench/run.py)."""
+    out = {'machine_ros': machine()}
+    if only in (None, 'lockstep'):
+        log('lockstep vs bare ping-pong')
+        res = measure_lockstep_vs_pingpong(rounds=2 if quick else 3,
+                                           duration=4.0 if quick else 10.0, log=log)
+        out['lockstep_rounds'] = res.pop('rounds')
+        out.update(res)
+    if only in (None, 'realtime'):
+        d = 15.0 if quick else 60.0
+        log(f'realtime plant vs bare timer ({d:g} s each)')
+        res = measure_realtime_vs_bare(d, rounds=1, log=log)
+        out['realtime_rounds'] = res.pop('rounds')
+        out.update(res)
+    out['machine_ros']['loadavg_end'] = list(os.getloadavg())
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--json', action='store_true')
+    ap.add_argument('--quick', action='store_true')
+    ap.add_argument('--only', choices=('realtime', 'lockstep'))
+    ap.add_argument('--bare-timer-peer', action='store_true', help=argparse.SUPPRESS)
+    ap.add_argument('--period', type=float, default=1e-3, help=argparse.SUPPRESS)
+    ap.add_argument('--status-period', type=float, default=0.5, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.bare_timer_peer:
+        run_bare_timer_peer(args.period, args.status_period)
+        return 0
+    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
+    out = run_all(args.quick, args.only, log)
+    print(json.dumps(out, indent=None if args.json else 1, default=float))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,122 @@
+"""Run every benchmark of issue "Performance": the core (bench/core.py) and the ROS node graph
+(bench/ros_plant.py, with its same-run baselines from bench/ros_baselines.py).
+
+Usage::
+
+    python bench/run.py [--quick] [--json] [--skip-core] [--skip-ros]
+
+Prints a table (with the targets), or with ``--json`` ONE JSON object on stdout (progress goes
+to stderr). ``--quick`` (under ~2 minutes): 5 s solve_ivp baseline, one sweep repeat, 2 rounds
+of 4 s lockstep / ping-pong runs, 15 s realtime runs. The full run takes several minutes
+(60 s realtime runs, 3 rounds of 10 s lockstep runs, the whole of ``bench/core.py``).
+"""
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+for _p in (ROOT, HERE):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+import core  # noqa: E402
+import ros_plant  # noqa: E402
+
+TARGETS = {
+    'core_steps_per_s': ('>=', 2e6),
+    'speedup_vs_baseline': ('>=', 100),
+    'sweep_wall_s': ('<=', 2.0),
+    'db_reload_s': ('<=', 0.05),
+    'rt_jitter_p99_vs_bare': ('<=', 1.2),
+    'rt_missed_fraction': ('<=', 0.005),
+    'lockstep_vs_pingpong': ('>=', 0.8),
+    'lockstep_hz': ('>=', 5000.0),
+}
+
+
+def run_core(quick, log):
+    if not quick:
+        log('core: bench/core.py run_all')
+        return core.run_all(quick=False)
+    res = {'machine': core.machine()}
+    log('core: kernel vs solve_ivp (5 s)')
+    res.update(core.core_vs_baseline(duration=5.0))
+    log('core: sweep')
+    res.update(core.sweep(backend='threads', repeat=1))
+    log('core: database build / reload')
+    res.update(core.db_times(repeat=1))
+    return res
+
+
+def run_all(quick=False, skip_core=False, skip_ros=False, log=print):
+    t0 = time.perf_counter()
+    out = {'quick': quick}
+    if not skip_core:
+        res = run_core(quick, log)
+        out['machine_core'] = res.pop('machine')
+        out.update(res)
+    if not skip_ros:
+        out.update(ros_plant.run_all(quick=quick, log=log))
+    import importlib.metadata as md
+    try:
+        rclpy_version = md.version('rclpy')
+    except md.PackageNotFoundError:
+        rclpy_version = None
+    out['machine'] = {'cpus': os.cpu_count(), 'python': platform.python_version(),
+                      'rclpy': rclpy_version, 'platform': platform.platform(),
+                      'loadavg_end': list(os.getloadavg())}
+    out['wall_s'] = time.perf_counter() - t0
+    return out
+
+
+def table(res):
+    lines = []
+    for k, v in res.items():
+        if isinstance(v, (list, dict)):
+            continue
+        mark = ''
+        if k in TARGETS and isinstance(v, (int, float)):
+            op, lim = TARGETS[k]
+            ok = v >= lim if op == '>=' else v <= lim
+            mark = f'   target {op} {lim:g}: {"met" if ok else "NOT met"}'
+        lines.append(f'{k:36s} {v:>14.6g}{mark}' if isinstance(v, float)
+                     else f'{k:36s} {v!s:>14}{mark}')
+    for group in ('machine', 'machine_ros', 'machine_core'):
+        for k, v in res.get(group, {}).items():
+            lines.append(f'{group}.{k:24s} {v!s:>14}')
+    for i, row in enumerate(res.get('lockstep_rounds', []), 1):
+        lines.append(f'lockstep round {i}: ' + ', '.join(
+            f'{k} {v:.0f}' for k, v in row.items() if isinstance(v, float)))
+    for i, row in enumerate(res.get('realtime_rounds', []), 1):
+        for name in ('bare', 'plant'):
+            r = row[name]
+            lines.append(f'realtime round {i} {name:5s}: rate {r["rate_hz"]:.1f} Hz, jitter p50 '
+                         f'{r["jitter_us"]["p50"]:.1f} / p99 {r["jitter_us"]["p99"]:.1f} / max '
+                         f'{r["jitter_us"]["max"]:.0f} us, missed {100 * r["missed_fraction"]:.2f}'
+                         f' %, load {r["loadavg"]:.2f}')
+    return '\n'.join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--json', action='store_true', help='print one JSON object')
+    ap.add_argument('--quick', action='store_true', help='short runs (under ~2 minutes)')
+    ap.add_argument('--skip-core', action='store_true')
+    ap.add_argument('--skip-ros', action='store_true')
+    args = ap.parse_args(argv)
+    log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else \
+        (lambda s: print(s, flush=True))
+    res = run_all(args.quick, args.skip_core, args.skip_ros, log)
+    if args.json:
+        print(json.dumps(res, default=float))
+    else:
+        print(table(res))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,3 @@
+# BAD INPUT: NaN gain
+type: gain
+G: [[.nan, 0, 0, 0]]

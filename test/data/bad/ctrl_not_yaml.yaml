@@ -1,0 +1,3 @@
+# BAD INPUT: broken YAML
+type: gain
+G: [[1, 0, 0

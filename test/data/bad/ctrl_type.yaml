@@ -1,0 +1,2 @@
+# BAD INPUT: unknown type
+type: neural

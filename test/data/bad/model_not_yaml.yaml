@@ -1,0 +1,3 @@
+# BAD INPUT: unclosed bracket
+coordinates: [1, 2
+structure: {

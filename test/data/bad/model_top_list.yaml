@@ -1,0 +1,3 @@
+# BAD INPUT: a list, not a mapping
+- 1
+- 2
