@@ -1,0 +1,81 @@
+"""Runtime faults: a dying or stalled controller, stale commands, divergence, a restart."""
+import json
+import signal
+import time
+
+from std_msgs.msg import Float64MultiArray, String
+
+from aeroservo_sim.nodes import qos
+from aeroservo_sim.nodes.rosutil import make_array
+from ros_harness import Probe, ros_domain, wait_for  # noqa: F401
+from test_nodes import controller, plant
+
+
+def last(status):
+    return json.loads(status[-1].data) if status else {}
+
+
+def test_lockstep_controller_death_times_out_then_a_new_controller_rejoins(ros_domain,
+                                                                              tmp_path):
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        with plant(ros_domain, tmp_path, mode='lockstep', command_timeout=0.3,
+                   timeout_policy='hold', status_period=0.1) as p:
+            with controller(ros_domain, tmp_path, 'zero') as c:
+                assert wait_for(lambda: last(status).get('steps', 0) > 500, 30.0), p.logs()
+                c.proc.send_signal(signal.SIGKILL)            # the controller dies
+                c.proc.wait(5.0)
+            assert wait_for(lambda: last(status).get('timeouts', 0) >= 2, 10.0), p.logs()
+            assert p.alive and last(status)['state'] == 'running'
+            held = last(status)['steps']
+            # a restarted controller rejoins the running graph: full speed again
+            with controller(ros_domain, tmp_path, 'zero'):
+                assert wait_for(lambda: last(status).get('steps', 0) > held + 500, 30.0), \
+                    p.logs()
+        assert 'holding the last command' in p.logs()
+
+
+def test_lockstep_stall_with_stop_policy_stops_with_a_diagnostic(ros_domain, tmp_path):
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        with plant(ros_domain, tmp_path, mode='lockstep', command_timeout=0.3,
+                   timeout_policy='stop', status_period=0.1) as p:
+            with controller(ros_domain, tmp_path, 'zero') as c:
+                assert wait_for(lambda: last(status).get('steps', 0) > 200, 30.0), p.logs()
+                c.proc.send_signal(signal.SIGSTOP)            # stalled, not dead
+                try:
+                    assert wait_for(lambda: last(status).get('state') == 'stopped', 10.0), \
+                        p.logs()
+                    steps = last(status)['steps']
+                    time.sleep(0.5)
+                    assert last(status)['steps'] == steps     # no more stepping
+                finally:
+                    c.proc.send_signal(signal.SIGCONT)
+        assert 'stopping (timeout_policy stop)' in p.logs()
+
+
+def test_realtime_stale_command_replaced_by_safe_command(ros_domain, tmp_path):
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        cmd = probe.publisher(Float64MultiArray, 'actuator_command', qos.COMMAND)
+        with plant(ros_domain, tmp_path, mode='realtime', stale_command_timeout=0.05,
+                   safe_command='[0.0]', status_period=0.1) as p:
+            assert wait_for(lambda: cmd.get_subscription_count() > 0, 20.0), p.logs()
+            for _ in range(3):                    # a few commands, then the sender goes quiet
+                cmd.publish(make_array([0.05], ['flap_moment']))
+                time.sleep(0.01)
+            assert wait_for(lambda: last(status).get('stale', 0) >= 1, 10.0), p.logs()
+            assert p.alive
+        assert 'using safe_command' in p.logs()
+
+
+def test_divergence_publishes_diverged_and_stops(ros_domain, tmp_path):
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        with plant(ros_domain, tmp_path, mode='freerun', speed=30.0, status_period=0.1) as p:
+            assert wait_for(lambda: last(status).get('state') == 'diverged', 30.0), p.logs()
+            steps = last(status)['steps']
+            time.sleep(0.5)
+            assert last(status)['steps'] == steps and p.alive
+        assert 'diverged at t =' in p.logs()
+        assert 'Traceback' not in p.logs()
