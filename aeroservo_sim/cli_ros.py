@@ -65,10 +65,71 @@ def _overrides(args):
     return {'plant_node': plant, 'controller_node': ctrl, 'disturbance_node': dist}
 
 
+NODE_NAMES = ('plant_node', 'controller_node', 'disturbance_node', 'recorder_node')
+
+
+def check_params_file(path):
+    """Validate a ``ros__parameters`` file before any node starts; InputError names the file
+    and the field. Parameter names are checked against the shipped config/aeroservo_sim.yaml.
+    """
+    import yaml
+    if not os.path.isfile(path):
+        raise InputError('no such parameter file', path)
+    try:
+        with open(path, 'rb') as f:
+            data = yaml.safe_load(f.read().decode('utf-8'))
+    except UnicodeDecodeError:
+        raise InputError('not a text (UTF-8) YAML file', path) from None
+    except yaml.YAMLError as exc:
+        raise InputError(f'YAML does not parse: {exc}', path) from None
+    if not isinstance(data, dict) or not data:
+        raise InputError('expected node names mapping to {ros__parameters: {...}}', path)
+    known = _known_parameters()
+    for node, body in data.items():
+        if node not in NODE_NAMES and node not in ('/**', '**'):
+            raise InputError(f'unknown node {node!r}; nodes are {list(NODE_NAMES)}', path, node)
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'} \
+                or not isinstance(body['ros__parameters'], dict):
+            raise InputError('expected exactly one key ros__parameters with a mapping',
+                             path, str(node))
+        names = known.get(node)
+        for key, value in body['ros__parameters'].items():
+            field = f'{node}.ros__parameters.{key}'
+            if names is not None and key not in names and key != 'use_sim_time':
+                raise InputError(f'unknown parameter; {node} has {sorted(names)}', path, field)
+            if isinstance(value, float) and value != value or value in (float('inf'),
+                                                                        float('-inf')):
+                raise InputError('must be finite', path, field)
+            if isinstance(value, dict) or value is None:
+                raise InputError(f'must be a number, string, boolean or list, got {value!r}',
+                                 path, field)
+    return data
+
+
+def _known_parameters():
+    import yaml
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    shipped = os.path.join(here, 'config', 'aeroservo_sim.yaml')
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        installed = os.path.join(get_package_share_directory('aeroservo_sim'), 'config',
+                                 'aeroservo_sim.yaml')
+        shipped = installed if os.path.exists(installed) else shipped
+    except Exception:  # outside a ROS 2 install
+        pass
+    if not os.path.exists(shipped):
+        return {}
+    with open(shipped) as f:
+        base = yaml.safe_load(f)
+    topics = {'sensors_topic', 'parameters_topic', 'region_topic', 'state_topic',
+              'status_topic', 'info_topic', 'command_topic', 'gust_topic', 'pilot_topic'}
+    return {node: set(body['ros__parameters']) | topics for node, body in base.items()}
+
+
 def cmd_run(args):
     from .graph import Graph, StatusWatcher, wait_for_run
-    if args.params and not os.path.isfile(args.params):
-        raise InputError('no such parameter file', args.params)
+    if args.params:
+        check_params_file(args.params)
     if args.controller and args.controller.endswith(('.yaml', '.yml')) \
             and not os.path.isfile(args.controller):
         raise InputError('no such controller file', args.controller)

@@ -126,6 +126,19 @@ class Simulator:
         if hasattr(self, 'x'):
             self.region = self.engine.region_of(self.x)
 
+    def apply_static_load(self, force):
+        """Add a constant generalized load (trim, gravity) to every region's affine term."""
+        from dataclasses import replace
+        from .discretize import zoh
+        from .statespace import force_column
+        c, cd = self.sub.c.copy(), self.sub.cd.copy()
+        for r in range(len(self.model.regions)):
+            col = force_column(self.model, self.speed, r, force)
+            c[r] += col
+            cd[r] += zoh(self.sub.A[r], col[:, None], np.zeros(col.size), self.sub.dt)[1][:, 0]
+        self.sub = replace(self.sub, c=c, cd=cd)
+        self.engine = SwitchedSystem(self.sub, self.switching)
+
     def reset(self, x0=None):
         if x0 is not None:
             self.x0 = np.asarray(x0, float).copy()
@@ -185,7 +198,8 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     x0 : ndarray, optional
         The full initial state (overrides ``initial``).
     trim_force : array_like, optional
-        Start from the static aeroelastic trim under this generalized load.
+        A constant generalized load (trim, gravity; one value per coordinate) that acts
+        throughout the run; the run starts from its static aeroelastic trim solution.
 
     backend : {'auto', 'numpy', 'compiled'}
         ``numpy``: the :class:`Simulator` loop that the ROS plant node runs (a lockstep ROS
@@ -201,7 +215,7 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     """
     if backend not in ('auto', 'numpy', 'compiled'):
         raise ValueError(f"backend must be 'auto', 'numpy' or 'compiled', got {backend!r}")
-    if controller is None and backend != 'numpy':
+    if controller is None and backend != 'numpy' and trim_force is None:
         from . import kernels
         if backend == 'compiled' or (kernels.HAVE_NUMBA and model.scheme == 'switch'):
             return kernels.simulate_compiled(model, speed, duration, dt, initial, switching,
@@ -212,6 +226,8 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     if abs(db.dt - dt) > 1e-15:
         raise ValueError(f'the database was built for dt = {db.dt}, not {dt}')
     sim = Simulator(db, speed, switching)
+    if trim_force is not None:
+        sim.apply_static_load(trim_force)        # the load acts during the run as well
     states = sim.sub.states
     if x0 is None:
         x0 = initial_state(model, states, initial, trim_force, speed)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ['ContinuousSystem', 'aeroelastic_system', 'state_names', 'input_names',
-           'parameter_rows', 'static_trim']
+           'parameter_rows', 'static_trim', 'force_column']
 
 
 @dataclass
@@ -216,3 +216,12 @@ def static_trim(model, speed, force=None, region=None):
         if region is not None or locate_region(model, Cv @ xi) == r:
             return xi, r
     raise ValueError(f'no static aeroelastic solution at {speed} m/s lies in its own region')
+
+
+def force_column(model, speed, region, force):
+    """State-derivative column ``[0, M_bar^-1 F, 0]`` of a constant generalized load F."""
+    reg = model.regions[region]
+    Qm = _aero_terms(model, speed)[2]
+    col = np.zeros(len(state_names(model)))
+    col[model.n:2 * model.n] = np.linalg.solve(reg.M - Qm, np.asarray(force, float))
+    return col

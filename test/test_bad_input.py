@@ -45,8 +45,24 @@ def test_bad_controller(capsys, tmp_path, name, needle):
     assert 'Traceback' not in err
 
 
+@pytest.mark.parametrize('name, needle', EXPECTED['parameters'])
+def test_bad_parameter_file(capsys, tmp_path, name, needle):
+    path = os.path.join(BAD, name)
+    code, err = run_cli(capsys, 'run', '--params', path, '--record', str(tmp_path / 'bag'))
+    assert code == 2
+    assert name in err and needle in err, err
+    assert 'Traceback' not in err
+    assert not (tmp_path / 'bag').exists()        # nothing started, nothing written
+
+
+def test_shipped_parameter_file_is_valid():
+    from aeroservo_sim.cli_ros import check_params_file
+    from conftest import ROOT
+    check_params_file(os.path.join(ROOT, 'config', 'aeroservo_sim.yaml'))
+
+
 def test_corpus_is_large_enough():
-    assert len(EXPECTED['models']) + len(EXPECTED['controllers']) >= 30
+    assert sum(len(v) for v in EXPECTED.values()) >= 30
 
 
 def test_database_of_another_model_or_version(conner, tmp_path):

@@ -151,3 +151,36 @@ def test_interpolated_matrices_converge_to_smooth_nonlinearity():
     # of the spacing should cut the error by about 4
     assert errors[0] > 2.5 * errors[1] > 2.5 * 2.5 * errors[2], errors
     assert errors[2] < 0.06 * x0, errors
+
+
+def test_static_trim_is_an_equilibrium(conner):
+    # a constant hinge moment holds the flap outside the freeplay band: started at the static
+    # aeroelastic trim solution, the airfoil stays there (Chen & Sulaeman, sec. III: the trim
+    # solution as initial condition)
+    from aeroservo_sim.statespace import static_trim
+    load = np.array([0.0, 0.0, 0.2])              # N m on the flap
+    xi, region = static_trim(conner, 5.0, load)
+    assert conner.region_names[region] == 'flap_above'
+    assert xi[2] > np.radians(2.12)
+    res = simulate(conner, 5.0, 1.0, 1e-3, trim_force=load)
+    np.testing.assert_allclose(res.x[:, :3], np.tile(xi, (res.x.shape[0], 1)), atol=1e-10)
+    # the static solution satisfies (K_r - q A0) xi = F + f0_r
+    q = 0.5 * 1.225 * 5.0 ** 2
+    reg = conner.regions[region]
+    np.testing.assert_allclose((reg.K - q * conner.aero.rfa.A[0]) @ xi,
+                               load + reg.offset_force, atol=1e-12)
+
+
+def test_acceleration_output_is_the_derivative_of_velocity():
+    from aeroservo_sim.model import load_model
+    m = load_model(os.path.join(os.path.dirname(DATA), '..', 'config', 'models',
+                                'conner_freeplay.yaml'))
+    raw = dict(m.raw)
+    raw['outputs'] = [{'name': 'alpha_rate', 'kind': 'velocity', 'coefficients': {'alpha': 1}},
+                      {'name': 'alpha_acc', 'kind': 'acceleration',
+                       'coefficients': {'alpha': 1}}]
+    model = model_from_dict(raw, m.source, os.path.dirname(m.source))
+    res = simulate(model, 17.447, 0.5, 1e-4, initial={'alpha': 0.01})
+    rate, acc = res.y[:, 0], res.y[:, 1]
+    fd = np.gradient(rate, res.t)
+    assert np.abs(fd[5:-5] - acc[5:-5]).max() < 2e-3 * np.abs(acc).max()

@@ -222,3 +222,47 @@ def test_lockstep_flutter_suppression_over_topics_matches_offline(ros_domain, tm
     np.testing.assert_array_equal(np.array(states[-1].data), offline.x[-1])
     open_loop = simulate(model, 26.0, T, 1e-3, initial={'alpha': 0.01})
     assert np.abs(open_loop.x[-1, 1]) > 2 * np.abs(offline.x[-1, 1])   # it did something
+
+
+def test_user_class_controller_and_disturbance_node(ros_domain, tmp_path, conner):
+    # a user law named module:Class closes the loop in the controller node exactly as offline;
+    # the disturbance node publishes the core's 1-cosine gust on sim time
+    import os
+    import sys
+    from conftest import DATA
+    from aeroservo_sim.controllers import load_controller
+    from aeroservo_sim.disturbances import OneMinusCosineGust
+    sys.path.insert(0, DATA)
+    env = {'PYTHONPATH': os.pathsep.join([DATA, os.environ.get('PYTHONPATH', '')])}
+    T = 1.0
+    with Probe(ros_domain) as probe:
+        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+        gusts = probe.subscribe(Float64MultiArray, 'probe_gust', DEEP)
+        args = ['--ros-args', '-p', 'controller:=user_law:PitchDamper']
+        dist = ['--ros-args', '-p', 'use_sim_time:=true', '-p', 'gust_amplitude:=0.5',
+                '-p', 'gust_delay:=0.2', '-p', 'speed:=17.447',
+                '-p', 'gust_topic:=probe_gust']        # to the probe only: the plant's
+        # gust input is asynchronous, which would make the run non-deterministic
+        with plant(ros_domain, tmp_path, mode='lockstep', duration=T,
+                   start_paused='true') as p, \
+                ros_process(python_cmd(module='aeroservo_sim.nodes.controller_node',
+                                       args=args), ros_domain, tmp_path, name='ctrl',
+                            env=env) as c, \
+                ros_process(python_cmd(module='aeroservo_sim.nodes.disturbance_node',
+                                       args=dist), ros_domain, tmp_path, name='dist') as d:
+            assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
+            assert probe.wait_for_publishers('/probe_gust', timeout=20.0), d.logs()
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+        assert 'user_law:PitchDamper' in c.logs()
+    assert len(gusts) > 100
+    # every gust sample is the core's 1-cosine gust at some sim time: peak 0.5 m/s reached
+    w = np.array([m.data[0] for m in gusts])
+    peak = OneMinusCosineGust(0.5, 6.35, 17.447, 0.2).sample(np.arange(0, T, 1e-3))[0].max()
+    assert w.max() == pytest.approx(peak, abs=0.01) and np.all((w >= 0) & (w <= 0.5 + 1e-12))
+    # the user law in the node reproduces the same law offline bit for bit
+    law = load_controller('user_law:PitchDamper', 4, 1, 1e-3)
+    offline = simulate(conner, 17.447, T, 1e-3, initial={'alpha': 0.01}, controller=law)
+    np.testing.assert_array_equal(np.array(states[-1].data), offline.x[-1])
+    open_loop = simulate(conner, 17.447, T, 1e-3, initial={'alpha': 0.01})
+    assert not np.array_equal(open_loop.x[-1], offline.x[-1])

@@ -1,0 +1,4 @@
+# BAD INPUT: NaN airspeed
+plant_node:
+  ros__parameters:
+    speed: .nan

@@ -1,0 +1,18 @@
+"""A user control law for the tests: the documented interface, no ROS."""
+import numpy as np
+
+
+class PitchDamper:
+    """Flap command proportional to the pitch rate estimated by a backward difference."""
+
+    def __init__(self, n_outputs, n_inputs, dt, gain=-0.05, channel=1):
+        self.dt, self.gain, self.channel, self.n_inputs = dt, gain, channel, n_inputs
+        self.reset()
+
+    def reset(self):
+        self.previous = None
+
+    def step(self, t, y):
+        rate = 0.0 if self.previous is None else (y[self.channel] - self.previous) / self.dt
+        self.previous = y[self.channel]
+        return np.full(self.n_inputs, self.gain * rate)
