@@ -19,22 +19,26 @@ DEFAULT_MODEL = os.path.join('config', 'models', 'conner_freeplay.yaml')
 
 
 # -- validators (argparse type= functions) ------------------------------------------------
-def positive_float(text):
+def _finite_float(text):
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (np.isfinite(value) and value > 0):
+    if not np.isfinite(value):
+        raise argparse.ArgumentTypeError(f'value must be finite, got {text!r}')
+    return value
+
+
+def positive_float(text):
+    value = _finite_float(text)
+    if not value > 0:
         raise argparse.ArgumentTypeError(f'value must be a positive number, got {text!r}')
     return value
 
 
 def nonnegative_float(text):
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
-    if not (np.isfinite(value) and value >= 0):
+    value = _finite_float(text)
+    if not value >= 0:
         raise argparse.ArgumentTypeError(f'value must be >= 0, got {text!r}')
     return value
 

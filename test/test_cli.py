@@ -88,3 +88,24 @@ def test_sweep_relative_json(tmp_path):
     regimes = [pt['regime'] for pt in out['points']]
     assert regimes[0] == 'decay' and regimes[-1] == 'harmonic_lco'
     assert (tmp_path / 'fig7.png').stat().st_size > 10000
+
+
+def test_launch_file_and_package_metadata():
+    # launch/launch_ros are not on PyPI: check the launch file compiles and names the real
+    # executables, and that setup.cfg puts the scripts where `ros2 run` looks for them
+    import configparser
+    import xml.etree.ElementTree as ET
+    launch = os.path.join(ROOT, 'launch', 'aeroservo_sim.launch.py')
+    source = open(launch).read()
+    compile(source, launch, 'exec')
+    for exe in ('plant_node', 'controller_node', 'disturbance_node'):
+        assert f"executable='{exe}'" in source
+    cfg = configparser.ConfigParser()
+    cfg.read(os.path.join(ROOT, 'setup.cfg'))
+    assert cfg['install']['install_scripts'] == '$base/lib/aeroservo_sim'
+    pkg = ET.parse(os.path.join(ROOT, 'package.xml')).getroot()
+    assert pkg.get('format') == '3'
+    deps = {d.text for d in pkg.iter('exec_depend')}
+    assert {'rclpy', 'std_msgs', 'std_srvs', 'rosgraph_msgs'} <= deps
+    setup = open(os.path.join(ROOT, 'setup.py')).read()
+    assert 'rclpy' not in setup.split('install_requires')[1].split(']')[0]
