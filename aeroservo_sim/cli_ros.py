@@ -212,5 +212,5 @@ def cmd_demo(args):
         return code
     print()
     code = cmd_analyze(argparse.Namespace(bag=bag, json=False, plot=png, settle_time=None))
-    print(f'\nplot: {png}\nbag:  {bag}  (ros2 bag info {bag} in a ROS 2 install)')
+    print(f'bag:  {bag}  (ros2 bag info {bag} in a ROS 2 install)')
     return code

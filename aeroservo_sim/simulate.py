@@ -13,6 +13,7 @@ midpoint value, and a smooth disturbance costs only O(dt^2) error (sampling at `
 plain zero-order hold, would cost O(dt)). Controller commands are genuinely held (a digital
 controller with a zero-order hold), as in the ROS loop.
 """
+from bisect import bisect_right
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -118,13 +119,31 @@ class Simulator:
     def set_speed(self, speed):
         """Switch to the sub-systems of another airspeed (built on demand); the state is kept."""
         self.speed = float(speed)
-        self.sub = self.database.get(speed)
-        self.engine = SwitchedSystem(self.sub, self.switching)
-        self.n_control = len(self.model.inputs)
-        self._limits = self.model.limits
-        self._n = self.model.n
+        self._use(self.database.get(speed))
         if hasattr(self, 'x'):
             self.region = self.engine.region_of(self.x)
+
+    def _use(self, sub):
+        """Bind the sub-systems, pre-indexed per region for the hot path of :meth:`step`."""
+        self.sub = sub
+        self.engine = SwitchedSystem(sub, self.switching)
+        self.n_control = len(self.model.inputs)
+        self._n = self.model.n
+        self._limits = self.model.limits
+        self._limit_list = [float(v) for v in self.model.limits]
+        # per-region views and Python-float breakpoints: the same numpy arithmetic as
+        # SwitchedSystem.step with less call overhead (bisect_right = searchsorted 'right')
+        self._plain = not self.engine.interpolate
+        self._Ad, self._Bd, self._cd = list(sub.Ad), list(sub.Bd), list(sub.cd)
+        self._C, self._D, self._y0 = list(sub.C), list(sub.D), list(sub.y0)
+        self._bp = [[float(b) for b in bp] for bp in sub.breakpoints]
+        self._shape = tuple(sub.grid_shape)
+
+    def _region(self, v):
+        flat = 0
+        for i, bp in enumerate(self._bp):
+            flat = flat * self._shape[i] + bisect_right(bp, v[i])
+        return flat
 
     def apply_static_load(self, force):
         """Add a constant generalized load (trim, gravity) to every region's affine term."""
@@ -136,8 +155,7 @@ class Simulator:
             col = force_column(self.model, self.speed, r, force)
             c[r] += col
             cd[r] += zoh(self.sub.A[r], col[:, None], np.zeros(col.size), self.sub.dt)[1][:, 0]
-        self.sub = replace(self.sub, c=c, cd=cd)
-        self.engine = SwitchedSystem(self.sub, self.switching)
+        self._use(replace(self.sub, c=c, cd=cd))
 
     def reset(self, x0=None):
         if x0 is not None:
@@ -153,8 +171,8 @@ class Simulator:
 
     def outputs(self, u):
         """Sensor outputs y for the current state with inputs u."""
-        s, r = self.sub, self.region
-        return s.C[r] @ self.x + s.D[r] @ u + s.y0[r]
+        r = self.region
+        return self._C[r] @ self.x + self._D[r] @ u + self._y0[r]
 
     def parameters(self):
         """Nonlinear parameter values of the current state."""
@@ -164,9 +182,17 @@ class Simulator:
         """Advance one step with inputs u held; returns the status ('ok' or 'diverged')."""
         if self.status != 'ok':
             return self.status
-        x1, r1 = self.engine.step(self.x, u, self.region)
+        r = self.region
+        if self._plain:
+            x1 = self._Ad[r] @ self.x + self._Bd[r] @ u + self._cd[r]
+            r1 = self._region((self.sub.Cv @ x1).tolist()) if self._shape else 0
+            if r1 != r and self.switching == 'event':     # a boundary inside the step
+                x1, r1 = self.engine._event_step(self.x, u, r)
+        else:
+            x1, r1 = self.engine.step(self.x, u, r)
         # one dot product catches overflow, Inf and NaN (NaN compares False)
-        if not (x1 @ x1 < 1e24 and (np.abs(x1[:self._n]) <= self._limits).all()):
+        if not x1 @ x1 < 1e24 or not all(
+                abs(v) <= lim for v, lim in zip(x1[:self._n].tolist(), self._limit_list)):
             self.status = 'diverged'
             return self.status
         self.x, self.region = x1, r1

@@ -14,7 +14,6 @@ Modes (parameter ``mode``, fixed at start):
 
 See the README for topics, parameters and services.
 """
-import bisect
 import json
 import os
 import time
@@ -39,76 +38,6 @@ __all__ = ['PlantNode', 'main', 'MODES']
 
 MODES = ('realtime', 'lockstep', 'freerun')
 _FREERUN_BATCH = 200
-
-
-class _FastStep:
-    """:class:`Simulator` ``outputs`` / ``parameters`` / ``step`` with less Python overhead.
-
-    The hot path of the node (~10 us of numpy-call overhead per step saved). The arithmetic is
-    exactly the Simulator's (:meth:`Simulator.step`, :meth:`SwitchedSystem.step`): the same
-    numpy expressions on the same arrays, pre-indexed per region, so the states are bit-identical.
-    The region lookup uses ``bisect_right`` on the breakpoints, which is ``np.searchsorted(...,
-    side='right')`` for floats (NaN included), and the limit check compares Python floats.
-    A step that crosses a region boundary with event switching (located inside the step) is
-    left to ``Simulator.step`` itself, as is everything for the ``interpolate`` scheme.
-    Rebuild it after ``Simulator.set_speed`` (the sub-systems change).
-    """
-
-    def __init__(self, sim):
-        self.sim = sim
-        s = sim.sub
-        self.plain = not sim.engine.interpolate
-        self.event = sim.switching == 'event'
-        regions = range(s.Ad.shape[0]) if self.plain else ()
-        self.Ad = [s.Ad[r] for r in regions]
-        self.Bd = [s.Bd[r] for r in regions]
-        self.cd = [s.cd[r] for r in regions]
-        self.C = [s.C[r] for r in regions]
-        self.D = [s.D[r] for r in regions]
-        self.y0 = [s.y0[r] for r in regions]
-        self.Cv = s.Cv
-        self.bp = [np.asarray(b, float).tolist() for b in s.breakpoints]
-        self.shape = tuple(s.grid_shape)
-        self.n = sim.model.n
-        self.limits = np.broadcast_to(np.asarray(sim.model.limits, float), (self.n,)).tolist()
-
-    def outputs(self, u):
-        sim = self.sim
-        if not self.plain:
-            return sim.outputs(u)
-        r = sim.region
-        return self.C[r] @ sim.x + self.D[r] @ u + self.y0[r]
-
-    def parameters(self):
-        return self.Cv @ self.sim.x
-
-    def _region(self, v):
-        if not self.shape:
-            return 0
-        flat = 0
-        for i, bp in enumerate(self.bp):
-            flat = flat * self.shape[i] + bisect.bisect_right(bp, v[i])
-        return flat
-
-    def step(self, u):
-        sim = self.sim
-        if not self.plain or sim.status != 'ok':
-            return sim.step(u)
-        r = sim.region
-        x1 = self.Ad[r] @ sim.x + self.Bd[r] @ u + self.cd[r]
-        r1 = self._region((self.Cv @ x1).tolist())
-        if r1 != r and self.event:
-            return sim.step(u)          # a boundary inside the step: the exact event step
-        if not x1 @ x1 < 1e24:
-            sim.status = 'diverged'
-            return sim.status
-        for value, limit in zip(x1[:self.n].tolist(), self.limits):
-            if not abs(value) <= limit:
-                sim.status = 'diverged'
-                return sim.status
-        sim.x, sim.region = x1, r1
-        sim.k += 1
-        return sim.status
 
 
 def _default_model():
@@ -205,7 +134,6 @@ class PlantNode(Node):
             raise InputError(str(exc), 'plant_node', 'initial') from None
         self.nc = self.sim.n_control
         self.n_inputs = self.sim.sub.n_inputs
-        self._fast = _FastStep(self.sim)
         self._u = np.zeros(self.n_inputs)          # the inputs, refilled every step
         self._u_control = self._u[:self.nc]
         self._u_gust = self._u[self.nc:self.nc + 3]
@@ -302,9 +230,9 @@ class PlantNode(Node):
         if self.pub_clock is not None:
             set_sim_time(self._msg_clock.clock, sim.t)
             self.pub_clock.publish(self._msg_clock)
-        self._msg_sensors.data = self._fast.outputs(self._inputs()).tolist()
+        self._msg_sensors.data = self.sim.outputs(self._inputs()).tolist()
         self.pub_sensors.publish(self._msg_sensors)
-        self._msg_params.data = self._fast.parameters().tolist()
+        self._msg_params.data = self.sim.parameters().tolist()
         self.pub_params.publish(self._msg_params)
         self._msg_region.data = int(sim.region)
         self.pub_region.publish(self._msg_region)
@@ -332,7 +260,7 @@ class PlantNode(Node):
         """One step with the current inputs; False once the run cannot go on."""
         if self.sim.status != 'ok' or self.finished:
             return False
-        if self._fast.step(self._inputs()) != 'ok':
+        if self.sim.step(self._inputs()) != 'ok':
             self.get_logger().error(f'diverged at t = {self.sim.t:.4f} s '
                                     f'(a coordinate passed its limit); stepping stopped')
             self._publish_status()
@@ -479,7 +407,6 @@ class PlantNode(Node):
             if prm.name == 'speed':
                 try:
                     self.sim.set_speed(float(prm.value))
-                    self._fast = _FastStep(self.sim)
                 except (ValueError, TypeError) as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
                 self.get_logger().info(f'airspeed now {self.sim.speed} m/s')
