@@ -32,7 +32,8 @@ __all__ = ['ZeroController', 'GainController', 'StateSpaceController', 'Schedule
            'LoopImperfections', 'load_controller', 'CONTROLLER_TYPES']
 
 CONTROLLER_TYPES = ('zero', 'gain', 'state_space', 'scheduled_gain', 'class')
-LOOP_KEYS = ('delay_steps', 'sensor_noise', 'noise_seed', 'command_limit', 'rate_limit')
+LOOP_KEYS = ('delay_steps', 'sensor_noise', 'noise_seed', 'command_limit', 'rate_limit',
+             'sensor_bandwidth')
 
 
 class ScheduledGain:
@@ -72,18 +73,22 @@ class ScheduledGain:
 
 
 class LoopImperfections:
-    """Wraps a controller with what a real loop adds: sensor noise, command limits and a
-    transport delay.
+    """Wraps a controller with what a real loop adds: sensor dynamics and noise, command
+    limits and a transport delay.
 
-    Order each step: ``y + noise`` -> inner law -> deflection limit (clip to
-    +-``command_limit``) -> rate limit (at most ``rate_limit * dt`` from the previous command)
-    -> delay line of ``delay_steps`` steps -> command. The noise is Gaussian with standard
-    deviation ``sensor_noise`` (one per sensor, or one for all), seeded (``noise_seed``), so
-    runs are reproducible; ``reset`` restarts the noise sequence.
+    Order each step: ``y + noise`` -> sensor dynamics (a first-order lag of bandwidth
+    ``sensor_bandwidth`` Hz, discretized exactly: ``yf = a yf + (1 - a) y`` with
+    ``a = exp(-2 pi f dt)``) -> inner law -> deflection limit (clip to +-``command_limit``) ->
+    rate limit (at most ``rate_limit * dt`` from the previous command) -> delay line of
+    ``delay_steps`` steps -> command. The noise is Gaussian with standard deviation
+    ``sensor_noise`` (one per sensor, or one for all), seeded (``noise_seed``), so runs are
+    reproducible; ``reset`` restarts the noise sequence. The sensor lag is part of
+    :meth:`linear_form`; limits and noise are not.
     """
 
     def __init__(self, inner, n_outputs, n_inputs, dt, delay_steps=0, sensor_noise=None,
-                 noise_seed=0, command_limit=None, rate_limit=None, source='<controller>'):
+                 noise_seed=0, command_limit=None, rate_limit=None, sensor_bandwidth=None,
+                 source='<controller>'):
         if not (isinstance(delay_steps, int) and not isinstance(delay_steps, bool)
                 and delay_steps >= 0):
             raise InputError(f'must be a whole number >= 0, got {delay_steps!r}', source,
@@ -98,6 +103,14 @@ class LoopImperfections:
         self.inner, self.n_inputs, self.dt = inner, n_inputs, dt
         self.delay_steps, self.noise, self.seed = delay_steps, noise, int(noise_seed)
         self.command_limit, self.rate_limit = command_limit, rate_limit
+        self.lag = None
+        if sensor_bandwidth is not None:
+            f = np.broadcast_to(np.asarray(sensor_bandwidth, float), (n_outputs,))
+            if not np.all(np.isfinite(f)) or np.any(f <= 0):
+                raise InputError('must be > 0 Hz (one per sensor or one for all)', source,
+                                 'sensor_bandwidth')
+            self.lag = np.exp(-2 * np.pi * f * dt)
+        self.n_outputs = n_outputs
         self.reset()
 
     def reset(self):
@@ -105,14 +118,29 @@ class LoopImperfections:
         self.rng = np.random.default_rng(self.seed)
         self.previous = np.zeros(self.n_inputs)
         self.line = [np.zeros(self.n_inputs) for _ in range(self.delay_steps)]
+        self.filtered = np.zeros(self.n_outputs)
 
     def linear_form(self):
-        """The inner law's linear form (limits and noise are left out of linear analysis)."""
-        return self.inner.linear_form()
+        """Linear form of the sensor lag followed by the inner law (limits and noise left out;
+        the delay is a separate argument of the closed-loop analysis)."""
+        Ac, Bc, Cc, Dc = (np.atleast_2d(m) for m in self.inner.linear_form())
+        if self.lag is None:
+            return Ac, Bc, Cc, Dc
+        a = np.diag(self.lag)
+        b = np.eye(self.n_outputs) - a
+        m, ny = Ac.shape[0], self.n_outputs
+        A = np.zeros((m + ny, m + ny))
+        A[:m, :m], A[:m, m:], A[m:, m:] = Ac, Bc @ a, a
+        B = np.vstack([Bc @ b, b])
+        C = np.hstack([Cc, Dc @ a])
+        return A, B, C, Dc @ b
 
     def step(self, t, y):
         if np.any(self.noise):
             y = y + self.noise * self.rng.standard_normal(y.shape)
+        if self.lag is not None:
+            self.filtered = self.lag * self.filtered + (1 - self.lag) * y
+            y = self.filtered
         u = np.asarray(self.inner.step(t, y), float).reshape(self.n_inputs)
         if self.command_limit is not None:
             u = np.clip(u, -self.command_limit, self.command_limit)

@@ -150,3 +150,23 @@ def test_cli_flutter_and_simulate_accept_the_controller():
     assert set(json.loads(p.stdout)['rms']) == {'h', 'alpha', 'beta', 'delta'}
     p = cli('flutter', '--model', ACTUATED, '--controller', 'user_module_missing:Law')
     assert p.returncode == 2 and 'Traceback' not in p.stderr
+
+
+def test_sensor_dynamics_linear_form_matches_the_wrapper(tiny_freeplay):
+    # the wrapper's time stepping and its linear form are the same discrete system
+    inner = lqg(tiny_freeplay).inner
+    wrapped = LoopImperfections(inner, 4, 1, 1e-3, sensor_bandwidth=[50.0, 50.0, 80.0, 200.0])
+    Ac, Bc, Cc, Dc = wrapped.linear_form()
+    rng = np.random.default_rng(0)
+    xc = np.zeros(Ac.shape[0])
+    wrapped.reset()
+    for k in range(200):
+        y = rng.normal(size=4) * 1e-3
+        u_lin = Cc @ xc + Dc @ y
+        xc = Ac @ xc + Bc @ y
+        np.testing.assert_allclose(wrapped.step(k * 1e-3, y), u_lin, rtol=1e-9, atol=1e-14)
+    # a slow sensor costs closed-loop margin
+    u_fast, _ = closed_loop_flutter(tiny_freeplay, 1e-3, lqg(tiny_freeplay), SPEEDS)
+    slow = LoopImperfections(inner, 4, 1, 1e-3, sensor_bandwidth=5.0)
+    u_slow, _ = closed_loop_flutter(tiny_freeplay, 1e-3, slow, SPEEDS)
+    assert u_slow < u_fast
