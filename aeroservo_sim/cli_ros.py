@@ -60,7 +60,8 @@ def _overrides(args):
     if args.gust:
         dist['gust_amplitude'] = float(args.gust)
     if args.mode != 'realtime':
-        ctrl['use_sim_time'] = True
+        # the controller keeps its own time (k dt) and needs no /clock subscription on the
+        # critical path of the loop; the disturbance node follows the plant's /clock
         dist['use_sim_time'] = True
     return {'plant_node': plant, 'controller_node': ctrl, 'disturbance_node': dist}
 
