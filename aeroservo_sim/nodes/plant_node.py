@@ -226,6 +226,15 @@ class PlantNode(Node):
         # Preallocated messages. /clock goes first: a recorder stamps the other topics with
         # the latest /clock. For these few values tolist() + the data setter is faster than
         # rosutil.set_data (0.3 vs 0.7 us).
+        try:
+            self._publish_all()
+        except Exception:
+            # Ctrl-C: rclpy's signal handler may shut the context down in the middle of a
+            # callback; publishing then fails, and there is nothing left to publish to
+            if self.context.ok():
+                raise
+
+    def _publish_all(self):
         sim = self.sim
         if self.pub_clock is not None:
             set_sim_time(self._msg_clock.clock, sim.t)
@@ -253,7 +262,11 @@ class PlantNode(Node):
                 'periods': jitter.count, **self.counters}
 
     def _publish_status(self):
-        self.pub_status.publish(String(data=json.dumps(self.status())))
+        try:
+            self.pub_status.publish(String(data=json.dumps(self.status())))
+        except Exception:
+            if self.context.ok():      # see _publish_outputs: only a shutdown is forgiven
+                raise
 
     # -- stepping -----------------------------------------------------------------------------
     def _advance(self):
