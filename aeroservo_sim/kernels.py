@@ -359,7 +359,7 @@ def _replace_index(flat, shape, npar, p, new):
 @njit(**_JIT)
 def _event_step(HT, cvi, cvv, cvn, bp, nbp, shape, npar, dt, z, ns, nu, nsp, r, out, terms,
                 tmp, xe, coeffs, v0, ve, counter):
-    """SwitchedSystem._event_step from state z[:ns] (z[ns:] holds u, 1); result in out.
+    """SwitchedSystem.event_step from state z[:ns] (z[ns:] holds u, 1); result in out.
 
     z[:ns] is overwritten (it carries the state at the last crossing). Returns the region;
     counter[0] counts the crossings.

@@ -187,7 +187,7 @@ class Simulator:
             x1 = self._Ad[r] @ self.x + self._Bd[r] @ u + self._cd[r]
             r1 = self._region((self.sub.Cv @ x1).tolist()) if self._shape else 0
             if r1 != r and self.switching == 'event':     # a boundary inside the step
-                x1, r1 = self.engine._event_step(self.x, u, r)
+                x1, r1 = self.engine.event_step(self.x, u, r)
         else:
             x1, r1 = self.engine.step(self.x, u, r)
         # one dot product catches overflow, Inf and NaN (NaN compares False)

@@ -106,7 +106,7 @@ class SwitchedSystem:
         r1 = _cell_index(self._bp, self._shape, s.Cv @ x1)
         if r1 == r or self.switching == 'step':
             return x1, r1
-        return self._event_step(x, u, r)
+        return self.event_step(x, u, r)
 
     def _interpolated(self, v):
         s = self.sub
@@ -152,8 +152,9 @@ class SwitchedSystem:
             out += coef * w
         return out
 
-    def _event_step(self, x, u, r):
-        """Finish a step across one or more region boundaries (see module docstring)."""
+    def event_step(self, x, u, r):
+        """The step from ``x`` in region ``r`` across one or more region boundaries, located
+        inside the step (see the module docstring); returns ``(x_next, region)``."""
         s = self.sub
         remaining = s.dt
         for _ in range(_MAX_EVENTS_PER_STEP):
