@@ -13,9 +13,9 @@ G. F. Franklin, J. D. Powell and M. L. Workman, Digital Control of Dynamic Syste
 1998, ch. 4 and 8 (sampled-data loops, delays as states).
 """
 import numpy as np
-from scipy.optimize import brentq
 
 from .database import build_subsystems
+from .flutter import first_instability
 
 __all__ = ['closed_loop_matrix', 'closed_loop_eigenvalues', 'closed_loop_flutter',
            'delay_sweep']
@@ -89,16 +89,12 @@ def closed_loop_flutter(model, dt, controller, speeds=None, region=None, delay_s
         z = closed_loop_eigenvalues(model, u, dt, controller, region, delay_steps)
         return float(np.max(np.abs(z))) - 1.0
 
-    prev = None
-    for u in speeds:
-        if growth(u) > 0:
-            ucrit = float(u) if prev is None else brentq(growth, prev, u, xtol=1e-5)
-            z = closed_loop_eigenvalues(model, ucrit * (1 + 1e-7), dt, controller, region,
-                                        delay_steps)
-            crit = z[np.argmax(np.abs(z))]
-            return ucrit, float(abs(np.angle(crit)) / (2 * np.pi * dt))
-        prev = u
-    return None, None
+    ucrit = first_instability(growth, speeds, xtol=1e-5, rtol=4 * np.finfo(float).eps)
+    if ucrit is None:
+        return None, None
+    z = closed_loop_eigenvalues(model, ucrit * (1 + 1e-7), dt, controller, region, delay_steps)
+    crit = z[np.argmax(np.abs(z))]
+    return ucrit, float(abs(np.angle(crit)) / (2 * np.pi * dt))
 
 
 def delay_sweep(model, dt, controller, delays, speeds=None, region=None):

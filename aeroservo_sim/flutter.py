@@ -13,7 +13,7 @@ from scipy.optimize import brentq
 
 from .statespace import aeroelastic_system
 
-__all__ = ['FlutterResult', 'eigenvalues', 'flutter_point', 'flutter_analysis',
+__all__ = ['FlutterResult', 'eigenvalues', 'first_instability', 'flutter_point', 'flutter_analysis',
            'parameter_sweep', 'modal_table']
 
 _OSC = 1e-6  # rad/s: eigenvalues with a smaller imaginary part count as non-oscillatory
@@ -36,52 +36,58 @@ class FlutterResult:
                 'flutter_frequency': self.flutter_frequency, 'kind': self.kind}
 
 
-def eigenvalues(model, speed, region, gain=None):
-    """Eigenvalues of the region's state matrix at ``speed`` (closed through ``gain(sys)`` if
-    given: a function returning the closed-loop A)."""
-    sys = aeroelastic_system(model, speed, region)
-    A = sys.A if gain is None else gain(sys)
-    return np.linalg.eigvals(A)
+def eigenvalues(model, speed, region):
+    """Eigenvalues of the region's state matrix at ``speed``."""
+    return np.linalg.eigvals(aeroelastic_system(model, speed, region).A)
 
 
-def _growth(model, region, gain):
-    def g(u):
-        lam = eigenvalues(model, u, region, gain)
-        return float(np.max(lam.real))
-    return g
+def first_instability(growth, speeds, xtol=1e-6, rtol=1e-10):
+    """First airspeed where ``growth(u)`` turns positive, refined by Brent's method.
+
+    Parameters
+    ----------
+    growth : callable
+        ``growth(u) -> float``, positive when unstable (largest real part, or ``|z| - 1``).
+    speeds : iterable of float
+        Increasing airspeeds to scan.
+
+    Returns
+    -------
+    float or None
+        The crossing, the first speed if already unstable there, None if stable throughout.
+    """
+    prev = None
+    for u in speeds:
+        if growth(u) > 0:
+            return float(u) if prev is None else brentq(growth, prev, u, xtol=xtol, rtol=rtol)
+        prev = u
+    return None
 
 
-def flutter_point(model, region, speeds, gain=None):
+def flutter_point(model, region, speeds):
     """First instability of ``region`` over the increasing ``speeds``.
 
     Returns
     -------
     speed, frequency, kind : float or None, float or None, str
     """
-    g = _growth(model, region, gain)
-    prev_u = None
-    for u in speeds:
-        gu = g(u)
-        if gu > 0:
-            if prev_u is None:
-                ucrit = float(u)
-            else:
-                ucrit = brentq(g, prev_u, u, xtol=1e-6, rtol=1e-10)
-            lam = eigenvalues(model, ucrit * (1 + 1e-9), region, gain)
-            crit = lam[np.argmax(lam.real)]
-            if abs(crit.imag) < _OSC:
-                return ucrit, 0.0, 'divergence'
-            return ucrit, float(abs(crit.imag) / (2 * np.pi)), 'flutter'
-        prev_u = u
-    return None, None, 'none'
+    ucrit = first_instability(lambda u: float(np.max(eigenvalues(model, u, region).real)),
+                              speeds)
+    if ucrit is None:
+        return None, None, 'none'
+    lam = eigenvalues(model, ucrit * (1 + 1e-9), region)
+    crit = lam[np.argmax(lam.real)]
+    if abs(crit.imag) < _OSC:
+        return ucrit, 0.0, 'divergence'
+    return ucrit, float(abs(crit.imag) / (2 * np.pi)), 'flutter'
 
 
-def modal_table(model, region, speeds, gain=None):
+def modal_table(model, region, speeds):
     """Frequencies [Hz] and damping ratios of the oscillatory eigenvalues over ``speeds``,
     sorted by frequency at each speed (rows NaN-padded to the largest count)."""
     rows_f, rows_z = [], []
     for u in speeds:
-        lam = eigenvalues(model, u, region, gain)
+        lam = eigenvalues(model, u, region)
         osc = lam[lam.imag > _OSC]
         osc = osc[np.argsort(osc.imag)]
         rows_f.append(osc.imag / (2 * np.pi))
@@ -95,7 +101,7 @@ def modal_table(model, region, speeds, gain=None):
     return f, z
 
 
-def flutter_analysis(model, speeds=None, gain=None, regions=None):
+def flutter_analysis(model, speeds=None, regions=None):
     """Flutter speed and frequency of each region.
 
     Parameters
@@ -103,8 +109,6 @@ def flutter_analysis(model, speeds=None, gain=None, regions=None):
     model : Model
     speeds : array_like, optional
         Increasing airspeeds [m/s] to scan; default 1 to 60 m/s in 0.25 m/s steps.
-    gain : callable, optional
-        ``gain(ContinuousSystem) -> A_closed`` for a closed loop.
     regions : list of int, optional
         Which regions (default all).
 
@@ -117,8 +121,8 @@ def flutter_analysis(model, speeds=None, gain=None, regions=None):
         raise ValueError('speeds must be positive and strictly increasing (at least two)')
     out = []
     for r in (range(len(model.regions)) if regions is None else regions):
-        u, f, kind = flutter_point(model, r, speeds, gain)
-        freq, damp = modal_table(model, r, speeds, gain)
+        u, f, kind = flutter_point(model, r, speeds)
+        freq, damp = modal_table(model, r, speeds)
         out.append(FlutterResult(model.regions[r].name, u, f, kind, speeds, freq, damp))
     return out
 
