@@ -12,6 +12,12 @@ import sys
 import threading
 import time
 
+from std_msgs.msg import String
+from std_srvs.srv import SetBool
+
+from .nodes import qos
+from .nodes.rosutil import BackgroundNode
+
 __all__ = ['Graph', 'NODES']
 
 NODES = {
@@ -122,36 +128,18 @@ class Graph:
             return False
 
 
-class StatusWatcher:
-    """Follows ``plant_status`` (JSON) from an in-process node in its own context."""
+class StatusWatcher(BackgroundNode):
+    """Follows ``plant_status`` and ``recorder_status`` (JSON) from an in-process node."""
 
     def __init__(self, topic='plant_status'):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from std_msgs.msg import String
-        from .nodes.qos import STATUS
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node('aeroservo_sim_run', context=self.context)
+        super().__init__('aeroservo_sim_run')
         self.latest = None
-        self.received = threading.Event()
-        self.node.create_subscription(String, topic, self._on_status, STATUS)
-        from .nodes.qos import METADATA
         self.recorder = None
-        self.node.create_subscription(String, 'recorder_status', self._on_recorder, METADATA)
-        from std_srvs.srv import SetBool
+        self.received = threading.Event()
+        self.node.create_subscription(String, topic, self._on_status, qos.STATUS)
+        self.node.create_subscription(String, 'recorder_status', self._on_recorder,
+                                      qos.METADATA)
         self._pause = self.node.create_client(SetBool, '/plant_node/pause')
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self):
-        try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.1)
-        except Exception:  # shutting down
-            pass
 
     def _on_recorder(self, msg):
         try:
@@ -168,7 +156,6 @@ class StatusWatcher:
 
     def resume(self, timeout=30.0):
         """Unpause the plant (started paused so that nothing is missed); True on success."""
-        from std_srvs.srv import SetBool
         if not self._pause.wait_for_service(timeout_sec=timeout):
             return False
         future = self._pause.call_async(SetBool.Request(data=False))
@@ -176,16 +163,6 @@ class StatusWatcher:
         while not future.done() and time.monotonic() - t0 < timeout:
             time.sleep(0.01)
         return future.done() and future.result().success
-
-    def close(self):
-        import rclpy
-        try:
-            self.executor.shutdown(timeout_sec=1.0)
-            self.node.destroy_node()
-            rclpy.shutdown(context=self.context)
-        except Exception:
-            pass
-        self._thread.join(timeout=2.0)
 
 
 def wait_for_run(graph, watcher, duration, progress=None, connect_timeout=60.0):

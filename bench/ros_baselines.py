@@ -24,15 +24,12 @@ The functions :func:`measure_bare_timer`, :func:`measure_timer_max_rate` and
 :func:`measure_bare_pingpong` return plain dicts, for ``bench/run.py``.
 """
 import argparse
-import contextlib
-import fcntl
 import json
 import os
 import platform
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -48,6 +45,7 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 
 from aeroservo_sim.nodes import qos as qos_profiles  # noqa: E402
 from aeroservo_sim.nodes.rosutil import make_array, make_executor  # noqa: E402
+from aeroservo_sim.nodes.rosutil import reserve_domain as _reserve  # noqa: E402
 
 __all__ = ['measure_bare_pingpong', 'measure_bare_timer', 'measure_timer_max_rate', 'run_all']
 
@@ -57,30 +55,9 @@ QOS = {'reliable': qos_profiles.LOCKSTEP_RELIABLE,
 _ENV = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
 
 
-@contextlib.contextmanager
 def reserve_domain():
-    """Reserve a free domain id in 60..99 for this run (same flock protocol as test/ros_harness).
-
-    Yields
-    ------
-    int
-    """
-    lock_dir = os.path.join(tempfile.gettempdir(), 'aeroservo_ros_domains')
-    os.makedirs(lock_dir, exist_ok=True)
-    for i in range(40):
-        domain_id = 60 + (os.getpid() + i) % 40
-        fd = os.open(os.path.join(lock_dir, f'{domain_id}.lock'), os.O_CREAT | os.O_RDWR)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        try:
-            yield domain_id
-        finally:
-            os.close(fd)
-        return
-    raise RuntimeError('no free ROS domain in 60..99')
+    """Reserve a free domain id in 60..99 for this run (``rosutil.reserve_domain``)."""
+    return _reserve(range(60, 100), os.getpid())
 
 
 def _init(domain_id=None):

@@ -27,15 +27,12 @@ Usage::
     python bench/ros_plant.py [--quick] [--json] [--only realtime|lockstep]
 """
 import argparse
-import contextlib
-import fcntl
 import json
 import os
 import platform
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 import numpy as np
@@ -47,11 +44,12 @@ for _p in (ROOT, HERE):
         sys.path.insert(0, _p)
 
 import rclpy  # noqa: E402
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from std_msgs.msg import Float64MultiArray, Int32, String  # noqa: E402
 
 import ros_baselines  # noqa: E402
 from aeroservo_sim.nodes import qos as qos_profiles  # noqa: E402
+from aeroservo_sim.nodes.rosutil import BackgroundNode  # noqa: E402
+from aeroservo_sim.nodes.rosutil import reserve_domain as _reserve  # noqa: E402
 
 __all__ = ['measure_realtime', 'measure_bare_timer_like_plant', 'measure_lockstep',
            'measure_lockstep_vs_pingpong', 'run_all']
@@ -60,28 +58,11 @@ MODEL = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')
 GAIN = [[0.0, -0.8, -0.3, 0.0]]          # as test/test_nodes.py
 N_SENSORS, N_PARAMS, N_COMMANDS = 4, 1, 1  # the Conner model (checked against plant_info)
 DOMAINS = range(100, 120)
-_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'aeroservo_ros_domains')
 
 
-@contextlib.contextmanager
 def reserve_domain():
-    """Reserve a free domain id in 100..119 (flock, as test/ros_harness.py)."""
-    os.makedirs(_LOCK_DIR, exist_ok=True)
-    n = len(DOMAINS)
-    for i in range(n):
-        domain_id = DOMAINS[(os.getpid() + i) % n]
-        fd = os.open(os.path.join(_LOCK_DIR, f'{domain_id}.lock'), os.O_CREAT | os.O_RDWR)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        try:
-            yield domain_id
-        finally:
-            os.close(fd)
-        return
-    raise RuntimeError(f'no free ROS domain in {DOMAINS}')
+    """Reserve a free domain id in 100..119 (``rosutil.reserve_domain``)."""
+    return _reserve(DOMAINS, os.getpid())
 
 
 def _work_dir():
@@ -133,45 +114,20 @@ def _plant_params(mode, **extra):
     return p
 
 
-class StatusListener:
+class StatusListener(BackgroundNode):
     """Subscribe to a status topic (JSON String) on a domain, in a background thread.
 
     ``samples`` is a list of ``(receipt perf_counter, dict)``.
     """
 
     def __init__(self, domain_id, topic='plant_status'):
+        super().__init__('bench_status_listener', domain_id, localhost=True)
         self.domain_id, self.topic = domain_id, topic
         self.samples = []
-        self._stop = threading.Event()
-
-    def __enter__(self):
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=self.domain_id)
-        self.node = rclpy.create_node('bench_status_listener', context=self.context)
         self.node.create_subscription(
             String, self.topic,
             lambda m: self.samples.append((time.perf_counter(), json.loads(m.data))),
             qos_profiles.STATUS)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-        return self
-
-    def _spin(self):
-        try:
-            while not self._stop.is_set() and self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:
-            pass
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
     def wait(self, predicate, timeout, procs=()):
         """Wait until ``predicate(last status)`` holds; return the (t, status) sample."""

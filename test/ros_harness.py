@@ -20,19 +20,17 @@ Example::
         assert_clean_exit(proc)
 """
 import contextlib
-import fcntl
 import itertools
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 
 import pytest
-import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from aeroservo_sim.nodes.rosutil import BackgroundNode, reserve_domain
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -43,7 +41,6 @@ __all__ = [
 
 #: Domain ids handed out to tests (bench/ros_baselines.py uses 60..99; 0 is the default).
 DOMAIN_RANGE = range(1, 60)
-_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'aeroservo_ros_domains')
 _counter = itertools.count()
 
 
@@ -51,32 +48,18 @@ _counter = itertools.count()
 def isolated_domain():
     """Reserve a ROS domain id no other harness user on this machine holds.
 
-    The id starts from a pid- and call-derived offset and is held by an ``flock`` on a file
-    in ``$TMPDIR/aeroservo_ros_domains`` until the block exits, so parallel pytest runs and
-    back-to-back tests never share a domain.
+    The id starts from a pid- and call-derived offset and is held (``rosutil.reserve_domain``:
+    an ``flock`` in ``$TMPDIR/aeroservo_ros_domains``) until the block exits, so parallel
+    pytest runs and back-to-back tests never share a domain.
 
     Yields
     ------
     int
         A domain id in :data:`DOMAIN_RANGE`.
     """
-    os.makedirs(_LOCK_DIR, exist_ok=True)
-    n = len(DOMAIN_RANGE)
-    start = (os.getpid() * 7 + next(_counter)) % n
-    for i in range(n):
-        domain_id = DOMAIN_RANGE[(start + i) % n]
-        fd = os.open(os.path.join(_LOCK_DIR, f'{domain_id}.lock'), os.O_CREAT | os.O_RDWR)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        try:
-            yield domain_id
-        finally:
-            os.close(fd)  # releases the lock
-        return
-    raise RuntimeError(f'all ROS domains {DOMAIN_RANGE} are in use by other tests')
+    start = (os.getpid() * 7 + next(_counter)) % len(DOMAIN_RANGE)
+    with reserve_domain(DOMAIN_RANGE, start) as domain_id:
+        yield domain_id
 
 
 @pytest.fixture
@@ -263,7 +246,7 @@ def wait_for(predicate, timeout=5.0, interval=0.01):
         time.sleep(interval)
 
 
-class Probe:
+class Probe(BackgroundNode):
     """An in-test node on ``domain_id`` in its own rclpy Context, spun in a background thread.
 
     Use as a context manager.  Entities can be created while it spins.  A fresh Context per
@@ -279,42 +262,8 @@ class Probe:
     """
 
     def __init__(self, domain_id, name='probe'):
+        super().__init__(name, domain_id, localhost=True)
         self.domain_id, self.name = domain_id, name
-        self.context = self.node = self.executor = None
-        self._thread, self._stop = None, threading.Event()
-
-    def __enter__(self):
-        # rcl reads the discovery range from the environment in rcl_init.
-        old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        try:
-            self.context = rclpy.Context()
-            rclpy.init(context=self.context, domain_id=self.domain_id)
-        finally:
-            if old is None:
-                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
-            else:
-                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
-        self.node = rclpy.create_node(self.name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self._spin, name=f'{self.name}-spin', daemon=True)
-        self._thread.start()
-        return self
-
-    def _spin(self):
-        try:
-            while not self._stop.is_set() and self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
-        except ExternalShutdownException:
-            pass
-
-    def __exit__(self, *exc):
-        self._stop.set()
-        self._thread.join(5.0)
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
     def subscribe(self, msg_type, topic, qos=10):
         """Subscribe and return the list that received messages are appended to."""

@@ -200,7 +200,6 @@ def test_bad_parameter_exits_2_with_message(ros_domain, tmp_path):
 def test_lockstep_flutter_suppression_over_topics_matches_offline(ros_domain, tmp_path):
     # the actuated airfoil at 26 m/s (above the open-loop flutter speed) with the LQG law of
     # examples/design_flutter_suppression.py, over ROS in lockstep: bit-identical to offline
-    import os
     from aeroservo_sim.controllers import load_controller
     from aeroservo_sim.model import load_model
     from conftest import ROOT
@@ -227,7 +226,6 @@ def test_lockstep_flutter_suppression_over_topics_matches_offline(ros_domain, tm
 def test_user_class_controller_and_disturbance_node(ros_domain, tmp_path, conner):
     # a user law named module:Class closes the loop in the controller node exactly as offline;
     # the disturbance node publishes the core's 1-cosine gust on sim time
-    import os
     import sys
     from conftest import DATA
     from aeroservo_sim.controllers import load_controller

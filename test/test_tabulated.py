@@ -1,6 +1,5 @@
 """Imported generalized aerodynamic forces (the ZAERO / ZONA6 / Nastran path)."""
 import copy
-import os
 
 import numpy as np
 import pytest

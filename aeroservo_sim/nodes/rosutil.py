@@ -14,8 +14,12 @@ The layout is built once (:func:`make_array`) and the message is reused: in the 
 length and finiteness with :func:`array_from_msg` and may read the names with
 :func:`labels_from_msg`.
 """
-import sys
 import array
+import contextlib
+import fcntl
+import sys
+import tempfile
+import threading
 import math
 import os
 
@@ -34,8 +38,9 @@ except ImportError:  # rclpy older than Jazzy
     EventsExecutor = None
 
 __all__ = [
-    'JitterStats', 'array_from_msg', 'array_view_from_msg', 'declare', 'labels_from_msg',
-    'make_array', 'make_executor', 'set_data', 'set_sim_time', 'sim_time_msg', 'spin',
+    'BackgroundNode', 'JitterStats', 'array_from_msg', 'array_view_from_msg', 'declare',
+    'labels_from_msg', 'make_array', 'make_executor', 'reserve_domain', 'run_node', 'set_data',
+    'set_sim_time', 'sim_time_msg', 'spin',
 ]
 
 #: Environment variable overriding the executor choice of :func:`make_executor`.
@@ -459,3 +464,102 @@ def run_node(node_class, args=None):
         print(f'{node_class.__name__}: error: {exc}', file=sys.stderr)
         sys.exit(2)
     sys.exit(getattr(made[0], 'exit_code', 0) if made else 0)
+
+
+DOMAIN_LOCK_DIR = os.path.join(tempfile.gettempdir(), 'aeroservo_ros_domains')
+
+
+@contextlib.contextmanager
+def reserve_domain(domains, start=0):
+    """Hold a ROS domain id from ``domains`` that no other user of this protocol holds.
+
+    The ids are tried from ``start`` (modulo their count); each is held by an ``flock`` on a
+    file in ``$TMPDIR/aeroservo_ros_domains`` until the block exits, so parallel test runs and
+    benchmarks on one machine never share a domain.
+
+    Yields
+    ------
+    int
+
+    Raises
+    ------
+    RuntimeError
+        If every id is held.
+    """
+    domains = list(domains)
+    os.makedirs(DOMAIN_LOCK_DIR, exist_ok=True)
+    for i in range(len(domains)):
+        domain_id = domains[(start + i) % len(domains)]
+        fd = os.open(os.path.join(DOMAIN_LOCK_DIR, f'{domain_id}.lock'),
+                     os.O_CREAT | os.O_RDWR)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue
+        try:
+            yield domain_id
+        finally:
+            os.close(fd)  # releases the lock
+        return
+    raise RuntimeError(f'all ROS domains {domains[0]}..{domains[-1]} are in use')
+
+
+class BackgroundNode:
+    """A node in its own rclpy Context, spun by a SingleThreadedExecutor in a daemon thread.
+
+    For watchers and probes inside another program (the ``run`` command, tests, benchmarks):
+    a fresh Context never touches rclpy's default context or its signal handlers. Entities may
+    be created on ``self.node`` while it spins. Use as a context manager, or call
+    :meth:`close`.
+
+    Parameters
+    ----------
+    name : str
+        Node name.
+    domain_id : int, optional
+        ROS domain (default: ``ROS_DOMAIN_ID`` of the environment).
+    localhost : bool
+        Discover peers on this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``,
+        read by rcl at initialisation; the environment is restored afterwards).
+    """
+
+    def __init__(self, name, domain_id=None, localhost=False):
+        old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
+        if localhost:
+            os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        try:
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context, domain_id=domain_id)
+        finally:
+            if localhost and old is None:
+                del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
+            elif localhost:
+                os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name=f'{name}-spin', daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except ExternalShutdownException:
+            pass
+
+    def close(self):
+        """Stop spinning, destroy the node and shut the context down."""
+        self._stop.set()
+        self._thread.join(5.0)
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
