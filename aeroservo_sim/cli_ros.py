@@ -28,6 +28,12 @@ def register(sub):
     r.add_argument('--record', metavar='DIR', help='record a rosbag2 to DIR')
     r.add_argument('--storage', choices=('mcap', 'sqlite3'), default='mcap',
                    help='bag storage format (mcap)')
+    r.add_argument('--cpus', metavar='LIST',
+                   help="pin plant and controller to these CPUs (taskset -c syntax, e.g. 1); "
+                        "in lockstep one shared CPU is fastest")
+    r.add_argument('--lockstep-reliability', choices=('reliable', 'best_effort'),
+                   help='lockstep QoS (default: the params file, else reliable); best_effort '
+                        'is faster, losses are recovered by tagged resends')
     r.add_argument('--log-dir', metavar='DIR', help='write each node log to DIR')
     r.add_argument('--json', action='store_true', help='print the final status as JSON')
     r.set_defaults(func=cmd_run)
@@ -59,6 +65,19 @@ def _overrides(args):
         plant['initial'] = list(args.initial)
     if args.gust:
         dist['gust_amplitude'] = float(args.gust)
+    if getattr(args, 'cpus', None):
+        from .nodes.rosutil import parse_cpus
+        try:
+            cpus = parse_cpus(args.cpus)
+            present = set(range(os.cpu_count() or 1))
+            if not cpus <= present:
+                raise ValueError(f'CPU(s) {sorted(cpus - present)} not available; this '
+                                 f'machine has CPUs 0..{max(present)}')
+        except ValueError as exc:
+            raise InputError(str(exc), '--cpus') from None
+        plant['cpus'] = ctrl['cpus'] = args.cpus
+    if getattr(args, 'lockstep_reliability', None):
+        plant['lockstep_reliability'] = args.lockstep_reliability
     if args.mode != 'realtime':
         # the controller keeps its own time (k dt) and needs no /clock subscription on the
         # critical path of the loop; the disturbance node follows the plant's /clock

@@ -143,15 +143,34 @@ class StatusListener(BackgroundNode):
                            + '\n'.join(p.tail() for p in procs))
 
 
-def _window(listener, duration, warmup, procs, timeout=60.0):
-    """Status samples at the start and end of a measurement window of ``duration`` s."""
+def _cpu_seconds(proc):
+    """User + system CPU time of a process, all threads [s] (Linux /proc; None elsewhere)."""
+    try:
+        with open(f'/proc/{proc.proc.pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _window(listener, duration, warmup, procs, timeout=60.0, cpu=None):
+    """Status samples at the start and end of a measurement window of ``duration`` s.
+
+    With a dict ``cpu``, also fills ``cpu[name]`` with each process's CPU seconds in the
+    window.
+    """
     first = listener.wait(lambda s: s['steps'] > 0, timeout, procs)
     time.sleep(warmup)
     n0 = len(listener.samples)
     start = listener.wait(lambda s: len(listener.samples) > n0, 10.0, procs)
+    cpu0 = {p.name: _cpu_seconds(p) for p in procs}
     time.sleep(duration)
     n1 = len(listener.samples)
     end = listener.wait(lambda s: len(listener.samples) > n1, 10.0, procs)
+    if cpu is not None:
+        for p in procs:
+            c1 = _cpu_seconds(p)
+            cpu[p.name] = None if c1 is None or cpu0[p.name] is None else c1 - cpu0[p.name]
     return first, start, end
 
 
@@ -167,8 +186,11 @@ def _realtime_stats(start, end, dt):
 
 
 # ---------------------------------------------------------------------------------------------
-def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=None):
+def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=None,
+                     priority=0, cpus=''):
     """The plant node alone in realtime mode; see the module docstring.
+
+    ``priority`` is the plant's ``realtime_priority`` (SCHED_FIFO; 0: normal scheduling).
 
     Returns
     -------
@@ -178,41 +200,60 @@ def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=
     """
     with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
         plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
-            'realtime', dt=dt, status_period=status_period)), _env(domain_id, env), 'rt_plant')
+            'realtime', dt=dt, status_period=status_period, realtime_priority=priority,
+            cpus=f'"{cpus}"')),
+            _env(domain_id, env), 'rt_plant')
         try:
             _, start, end = _window(listener, duration, warmup, [plant])
         finally:
             rc = plant.stop()
     out = _realtime_stats(start, end, dt)
-    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration)
+    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration,
+               priority=priority, cpus=cpus,
+               fifo_refused='SCHED_FIFO priority' in _tail_of(plant))
     return out
 
 
+def _tail_of(proc):
+    try:
+        return proc.tail(100000)
+    except OSError:
+        return ''
+
+
 def measure_bare_timer_like_plant(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5,
-                                  env=None):
-    """The realtime baseline: a bare timer process publishing the plant's messages."""
+                                  env=None, priority=0, cpus=''):
+    """The realtime baseline: a bare timer process publishing the plant's messages, with the
+    same scheduling (``priority``) as the plant it is compared with."""
     with reserve_domain() as domain_id, StatusListener(domain_id, 'bare_status') as listener:
         cmd = [sys.executable, os.path.abspath(__file__), '--bare-timer-peer',
-               '--period', repr(dt), '--status-period', repr(status_period)]
+               '--period', repr(dt), '--status-period', repr(status_period),
+               '--priority', str(priority), '--cpus', cpus]
         bare = _Proc(cmd, _env(domain_id, env), 'bare_timer')
         try:
             _, start, end = _window(listener, duration, warmup, [bare])
         finally:
             rc = bare.stop()
     out = _realtime_stats(start, end, dt)
-    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration)
+    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration,
+               priority=priority, cpus=cpus)
     return out
 
 
-def run_bare_timer_peer(period, status_period):
+def run_bare_timer_peer(period, status_period, priority=0, cpus=''):
     """The bare timer process (runs until SIGINT): the plant's publications, nothing else.
 
     Jitter statistics are kept exactly as the plant node keeps them (1 us histogram).
     """
-    from aeroservo_sim.nodes.rosutil import JitterStats, make_array, set_data, spin
+    from aeroservo_sim.nodes.rosutil import (JitterStats, apply_scheduling, make_array,
+                                             set_data, spin)
 
     def make_node():
         node = rclpy.create_node('bare_timer')
+        from aeroservo_sim.nodes.rosutil import parse_cpus
+        # as the plant's cpus and realtime_priority parameters
+        for problem in apply_scheduling(parse_cpus(cpus), priority):
+            node.get_logger().warning(problem)
         pubs = [node.create_publisher(Float64MultiArray, name, qos_profiles.MEASUREMENT)
                 for name in ('sensors', 'nonlinear_parameters')]
         pub_region = node.create_publisher(Int32, 'region', qos_profiles.MEASUREMENT)
@@ -246,7 +287,7 @@ def run_bare_timer_peer(period, status_period):
 
 
 def measure_lockstep(duration=10.0, controller='zero', warmup=1.0, publish_state=False,
-                     status_period=0.2, env=None):
+                     status_period=0.2, env=None, cpus='', reliability='reliable'):
     """Plant + controller processes in lockstep; steps per second over the window.
 
     Parameters
@@ -255,6 +296,10 @@ def measure_lockstep(duration=10.0, controller='zero', warmup=1.0, publish_state
         ``'zero'`` or ``'gain'`` (the static gain of test/test_nodes.py) or a controller spec.
     env : dict, optional
         Extra environment for both processes (e.g. ``AEROSERVO_EXECUTOR``).
+    cpus : str
+        The nodes' ``cpus`` parameter (both processes), '' for no pinning.
+    reliability : str
+        The plant's ``lockstep_reliability``.
     """
     if controller == 'gain':
         spec = os.path.join(_work_dir(), 'gain.yaml')
@@ -265,79 +310,158 @@ def measure_lockstep(duration=10.0, controller='zero', warmup=1.0, publish_state
     with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
         plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
             'lockstep', status_period=status_period,
-            publish_state=str(bool(publish_state)).lower())), _env(domain_id, env),
-            'ls_plant')
+            publish_state=str(bool(publish_state)).lower(), cpus=f'"{cpus}"',
+            lockstep_reliability=reliability)), _env(domain_id, env), 'ls_plant')
         ctrl = _Proc(_node_cmd('aeroservo_sim.nodes.controller_node',
-                               {'controller': spec, 'mode': 'lockstep'}),
+                               {'controller': spec, 'mode': 'lockstep', 'cpus': f'"{cpus}"'}),
                      _env(domain_id, env), 'ls_controller')
+        cpu = {}
         try:
-            first, (t0, s0), (t1, s1) = _window(listener, duration, warmup, [plant, ctrl])
+            first, (t0, s0), (t1, s1) = _window(listener, duration, warmup, [plant, ctrl],
+                                                cpu=cpu)
         finally:
             rc_plant, rc_ctrl = plant.stop(), ctrl.stop()
     wall = t1 - t0
-    return {'steps_per_s': (s1['steps'] - s0['steps']) / wall, 'window_s': wall,
+    steps = max(s1['steps'] - s0['steps'], 1)
+    per_step = {f'{name[3:]}_cpu_us_per_step': None if c is None else 1e6 * c / steps
+                for name, c in cpu.items()}
+    return {'steps_per_s': (s1['steps'] - s0['steps']) / wall, 'window_s': wall, **per_step,
             'steps': s1['steps'] - s0['steps'], 'timeouts': s1['timeouts'],
+            'resends': s1['resends'], 'duplicates': s1['duplicates'],
+            'cpus': cpus, 'reliability': reliability,
             'rejected': s1['rejected'], 'controller': controller,
             'publish_state': publish_state, 'exit_codes': [rc_plant, rc_ctrl],
             'loadavg': os.getloadavg()[0]}
 
 
-def measure_lockstep_vs_pingpong(rounds=3, duration=10.0, controllers=('zero', 'gain'),
-                                 log=print):
-    """Interleave lockstep runs and bare ping-pongs; medians and per-round ratios."""
+#: Lockstep configurations: (name, nodes' cpus, lockstep_reliability). PIN is replaced by
+#: the last CPU of this machine (plant and controller share it; the bench process and the
+#: status listener stay free to use the others).
+LOCKSTEP_CONFIGS = (('default', '', 'reliable'),
+                    ('pinned', 'PIN', 'reliable'),
+                    ('pinned_best_effort', 'PIN', 'best_effort'))
+HEADLINE = 'pinned_best_effort'
+
+
+def _pin_cpu():
+    return str(max(os.sched_getaffinity(0)))
+
+
+def pingpong_like(config, duration, cpus):
+    """The bare ping-pong for a lockstep configuration: same QoS, same CPU pinning (this
+    process and its peer, which inherits the affinity)."""
+    from aeroservo_sim.nodes.rosutil import apply_scheduling, parse_cpus
+    allowed = os.sched_getaffinity(0)
+    _, pin, reliability = config
+    if pin:
+        apply_scheduling(parse_cpus(cpus))
+    try:
+        return ros_baselines.measure_bare_pingpong(duration, n_out=N_SENSORS, n_in=N_COMMANDS,
+                                                   qos=reliability, executor='events')
+    finally:
+        if pin:
+            apply_scheduling(allowed)
+
+
+def measure_lockstep_vs_pingpong(rounds=3, duration=10.0, controllers=('gain', 'zero'),
+                                 configs=LOCKSTEP_CONFIGS, log=print):
+    """Per configuration, interleave bare ping-pongs and lockstep runs; medians and ratios.
+
+    Every round measures, for each configuration in turn, the bare ping-pong of that
+    configuration and then the lockstep graph with each controller, so that a figure and its
+    baseline see the same machine load.
+    """
+    pin = _pin_cpu()
     rows = []
     for i in range(rounds):
-        row = {}
-        log(f'  round {i + 1}/{rounds}: bare ping-pong {N_SENSORS}->{N_COMMANDS} doubles')
-        pp = ros_baselines.measure_bare_pingpong(duration, n_out=N_SENSORS, n_in=N_COMMANDS,
-                                                 qos='reliable', executor='events')
-        row['bare_pingpong_hz'] = pp['round_trips_per_s']
-        row['bare_pingpong_rtt_us'] = pp['rtt_us']
-        for c in controllers:
-            log(f'  round {i + 1}/{rounds}: lockstep plant + {c} controller')
-            ls = measure_lockstep(duration, controller=c)
-            row[f'lockstep_{c}_hz'] = ls['steps_per_s']
-            row[f'lockstep_{c}_timeouts'] = ls['timeouts']
-        row['loadavg'] = os.getloadavg()[0]
+        row = {'loadavg': os.getloadavg()[0]}
+        for config in configs:
+            name, cpus, reliability = config
+            cpus = pin if cpus == 'PIN' else cpus
+            log(f'  round {i + 1}/{rounds}, {name}: bare ping-pong {N_SENSORS}->{N_COMMANDS} '
+                f'doubles ({reliability}{", CPU " + cpus if cpus else ""})')
+            pp = pingpong_like(config, duration, cpus)
+            row[f'{name}/bare_pingpong_hz'] = pp['round_trips_per_s']
+            row[f'{name}/bare_pingpong_rtt_us'] = pp['rtt_us']
+            for c in controllers:
+                log(f'  round {i + 1}/{rounds}, {name}: lockstep plant + {c} controller')
+                ls = measure_lockstep(duration, controller=c, cpus=cpus,
+                                      reliability=reliability)
+                for key in ('steps_per_s', 'timeouts', 'resends', 'duplicates',
+                            'plant_cpu_us_per_step', 'controller_cpu_us_per_step'):
+                    row[f'{name}/lockstep_{c}_{key}'] = ls[key]
         rows.append(row)
-    out = {'rounds': rows, 'bare_pingpong_hz': float(np.median(
-        [r['bare_pingpong_hz'] for r in rows]))}
-    for c in controllers:
-        vals = [r[f'lockstep_{c}_hz'] for r in rows]
-        out[f'lockstep_{c}_hz'] = float(np.median(vals))
-        out[f'lockstep_{c}_vs_pingpong'] = float(np.median(
-            [r[f'lockstep_{c}_hz'] / r['bare_pingpong_hz'] for r in rows]))
-    out['lockstep_hz'] = out[f'lockstep_{controllers[0]}_hz']
-    out['lockstep_vs_pingpong'] = out[f'lockstep_{controllers[0]}_vs_pingpong']
+    med = lambda key: float(np.median([r[key] for r in rows]))  # noqa: E731
+    out = {'rounds': rows, 'lockstep_pin_cpu': int(pin), 'lockstep_configs': {}}
+    for name, cpus, reliability in configs:
+        cfg = {'cpus': pin if cpus == 'PIN' else cpus, 'reliability': reliability,
+               'bare_pingpong_hz': med(f'{name}/bare_pingpong_hz')}
+        for c in controllers:
+            cfg[f'lockstep_{c}_hz'] = med(f'{name}/lockstep_{c}_steps_per_s')
+            cfg[f'lockstep_{c}_vs_pingpong'] = float(np.median(
+                [r[f'{name}/lockstep_{c}_steps_per_s'] / r[f'{name}/bare_pingpong_hz']
+                 for r in rows]))
+            for key in ('plant_cpu_us_per_step', 'controller_cpu_us_per_step'):
+                vals = [r[f'{name}/lockstep_{c}_{key}'] for r in rows]
+                cfg[f'lockstep_{c}_{key}'] = (None if None in vals
+                                              else float(np.median(vals)))
+            cfg[f'lockstep_{c}_timeouts'] = int(sum(r[f'{name}/lockstep_{c}_timeouts']
+                                                   for r in rows))
+            cfg[f'lockstep_{c}_resends'] = int(sum(r[f'{name}/lockstep_{c}_resends']
+                                                  for r in rows))
+        out['lockstep_configs'][name] = cfg
+    head = out['lockstep_configs'].get(HEADLINE) or out['lockstep_configs'][configs[0][0]]
+    out['lockstep_config'] = HEADLINE if HEADLINE in out['lockstep_configs'] else configs[0][0]
+    out['lockstep_hz'] = head[f'lockstep_{controllers[0]}_hz']
+    out['bare_pingpong_hz'] = head['bare_pingpong_hz']
+    out['lockstep_vs_pingpong'] = head[f'lockstep_{controllers[0]}_vs_pingpong']
+    out['lockstep_controller'] = controllers[0]
     return out
 
 
-def measure_realtime_vs_bare(duration=60.0, rounds=1, log=print):
-    """Plant realtime and the bare timer, alternated ``rounds`` times (same run)."""
+#: Realtime configurations: (name, cpus, realtime_priority); PIN = the last CPU.
+REALTIME_CONFIGS = (('default', '', 0), ('pinned_fifo', 'PIN', 80))
+REALTIME_HEADLINE = 'pinned_fifo'
+_RT_KEYS = ('rate_hz', 'missed_fraction', 'overruns')
+
+
+def measure_realtime_vs_bare(duration=60.0, rounds=1, configs=REALTIME_CONFIGS, log=print):
+    """Per configuration: the bare timer, then the plant in realtime mode, with the same CPU
+    pinning and scheduling priority (``rounds`` times, same run)."""
+    pin = _pin_cpu()
+    per = {}
     rows = []
     for i in range(rounds):
-        log(f'  round {i + 1}/{rounds}: bare timer ({duration:g} s)')
-        bare = measure_bare_timer_like_plant(duration)
-        log(f'  round {i + 1}/{rounds}: plant realtime ({duration:g} s)')
-        rt = measure_realtime(duration)
-        rows.append({'bare': bare, 'plant': rt})
-    med = lambda f: float(np.median([f(r) for r in rows]))  # noqa: E731
-    return {
-        'rounds': rows,
-        'rt_rate_hz': med(lambda r: r['plant']['rate_hz']),
-        'rt_jitter_p50_us': med(lambda r: r['plant']['jitter_us']['p50']),
-        'rt_jitter_p99_us': med(lambda r: r['plant']['jitter_us']['p99']),
-        'rt_jitter_max_us': med(lambda r: r['plant']['jitter_us']['max']),
-        'rt_missed_fraction': med(lambda r: r['plant']['missed_fraction']),
-        'rt_overruns': med(lambda r: r['plant']['overruns']),
-        'bare_timer_rate_hz': med(lambda r: r['bare']['rate_hz']),
-        'bare_timer_jitter_p50_us': med(lambda r: r['bare']['jitter_us']['p50']),
-        'bare_timer_jitter_p99_us': med(lambda r: r['bare']['jitter_us']['p99']),
-        'bare_timer_jitter_max_us': med(lambda r: r['bare']['jitter_us']['max']),
-        'bare_timer_missed_fraction': med(lambda r: r['bare']['missed_fraction']),
-        'rt_jitter_p99_vs_bare': med(lambda r: r['plant']['jitter_us']['p99']
-                                     / max(r['bare']['jitter_us']['p99'], 1e-9)),
-    }
+        for name, cpus, priority in configs:
+            cpus = pin if cpus == 'PIN' else cpus
+            how = ''.join(filter(None, [f', CPU {cpus}' if cpus else '',
+                                        f', SCHED_FIFO {priority}' if priority else '']))
+            log(f'  round {i + 1}/{rounds}, {name}: bare timer ({duration:g} s{how})')
+            bare = measure_bare_timer_like_plant(duration, priority=priority, cpus=cpus)
+            log(f'  round {i + 1}/{rounds}, {name}: plant realtime ({duration:g} s)')
+            rt = measure_realtime(duration, priority=priority, cpus=cpus)
+            rows.append({'config': name, 'bare': bare, 'plant': rt})
+            per.setdefault(name, []).append((bare, rt))
+    out = {'rounds': rows, 'realtime_configs': {}}
+    for name, pairs in per.items():
+        med = lambda f: float(np.median([f(b, r) for b, r in pairs]))  # noqa: E731
+        cfg = {'cpus': pairs[0][1]['cpus'], 'priority': pairs[0][1]['priority'],
+               'fifo_refused': any(r['fifo_refused'] for _, r in pairs)}
+        for who, idx in (('rt', 1), ('bare_timer', 0)):
+            for key in _RT_KEYS:
+                cfg[f'{who}_{key}'] = med(lambda b, r: (b, r)[idx][key])
+            for q in ('p50', 'p99', 'max'):
+                cfg[f'{who}_jitter_{q}_us'] = med(lambda b, r: (b, r)[idx]['jitter_us'][q])
+        cfg['rt_jitter_p99_vs_bare'] = med(lambda b, r: r['jitter_us']['p99']
+                                           / max(b['jitter_us']['p99'], 1e-9))
+        out['realtime_configs'][name] = cfg
+    name = REALTIME_HEADLINE
+    if name not in out['realtime_configs'] or out['realtime_configs'][name]['fifo_refused']:
+        name = configs[0][0]          # no SCHED_FIFO permission: the normal figures
+    out['realtime_config'] = name
+    head = out['realtime_configs'][name]
+    out.update({k: v for k, v in head.items() if k.startswith(('rt_', 'bare_timer_'))})
+    return out
 
 
 def machine():
@@ -381,9 +505,11 @@ def main(argv=None):
     ap.add_argument('--bare-timer-peer', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--period', type=float, default=1e-3, help=argparse.SUPPRESS)
     ap.add_argument('--status-period', type=float, default=0.5, help=argparse.SUPPRESS)
+    ap.add_argument('--priority', type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument('--cpus', default='', help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.bare_timer_peer:
-        run_bare_timer_peer(args.period, args.status_period)
+        run_bare_timer_peer(args.period, args.status_period, args.priority, args.cpus)
         return 0
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     out = run_all(args.quick, args.only, log)

@@ -6,9 +6,13 @@ Usage::
     python bench/run.py [--quick] [--json] [--skip-core] [--skip-ros]
 
 Prints a table (with the targets), or with ``--json`` ONE JSON object on stdout (progress goes
-to stderr). ``--quick`` (under ~2 minutes): 5 s solve_ivp baseline, one sweep repeat, 2 rounds
-of 4 s lockstep / ping-pong runs, 15 s realtime runs. The full run takes several minutes
-(60 s realtime runs, 3 rounds of 10 s lockstep runs, the whole of ``bench/core.py``).
+to stderr). ``--quick`` (about 5 minutes): 5 s solve_ivp baseline, one sweep repeat, 2 rounds
+of 4 s lockstep / ping-pong runs per configuration, 15 s realtime runs per configuration.
+The full run takes about 15 minutes (60 s realtime runs, 3 rounds of 10 s lockstep runs, the
+whole of ``bench/core.py``). The lockstep and realtime figures are measured in several
+configurations (``bench/ros_plant.py``: LOCKSTEP_CONFIGS, REALTIME_CONFIGS), each against a
+baseline with the same QoS, CPU pinning and scheduling; the headline keys (``lockstep_hz``,
+``rt_*``) are those of the configuration named by ``lockstep_config`` / ``realtime_config``.
 """
 import argparse
 import json
@@ -88,23 +92,26 @@ def table(res):
     for group in ('machine', 'machine_ros', 'machine_core'):
         for k, v in res.get(group, {}).items():
             lines.append(f'{group}.{k:24s} {v!s:>14}')
-    for i, row in enumerate(res.get('lockstep_rounds', []), 1):
-        lines.append(f'lockstep round {i}: ' + ', '.join(
-            f'{k} {v:.0f}' for k, v in row.items() if isinstance(v, float)))
+    for name, cfg in res.get('lockstep_configs', {}).items():
+        lines.append(f'lockstep {name:20s}: ' + ', '.join(
+            f'{k} {v:.3g}' if isinstance(v, float) else f'{k} {v}' for k, v in cfg.items()))
+    for name, cfg in res.get('realtime_configs', {}).items():
+        lines.append(f'realtime {name:20s}: ' + ', '.join(
+            f'{k} {v:.4g}' if isinstance(v, float) else f'{k} {v}' for k, v in cfg.items()))
     for i, row in enumerate(res.get('realtime_rounds', []), 1):
-        for name in ('bare', 'plant'):
-            r = row[name]
-            lines.append(f'realtime round {i} {name:5s}: rate {r["rate_hz"]:.1f} Hz, jitter p50 '
-                         f'{r["jitter_us"]["p50"]:.1f} / p99 {r["jitter_us"]["p99"]:.1f} / max '
-                         f'{r["jitter_us"]["max"]:.0f} us, missed {100 * r["missed_fraction"]:.2f}'
-                         f' %, load {r["loadavg"]:.2f}')
+        for who in ('bare', 'plant'):
+            r = row[who]
+            lines.append(f'realtime round {i} {row["config"]} {who:5s}: rate {r["rate_hz"]:.1f} '
+                         f'Hz, jitter p50 {r["jitter_us"]["p50"]:.1f} / p99 '
+                         f'{r["jitter_us"]["p99"]:.1f} / max {r["jitter_us"]["max"]:.0f} us, '
+                         f'missed {100 * r["missed_fraction"]:.2f} %, load {r["loadavg"]:.2f}')
     return '\n'.join(lines)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--json', action='store_true', help='print one JSON object')
-    ap.add_argument('--quick', action='store_true', help='short runs (under ~2 minutes)')
+    ap.add_argument('--quick', action='store_true', help='short runs (about 5 minutes)')
     ap.add_argument('--skip-core', action='store_true')
     ap.add_argument('--skip-ros', action='store_true')
     args = ap.parse_args(argv)

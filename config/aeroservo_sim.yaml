@@ -15,13 +15,19 @@ plant_node:
     status_period: 0.5             # s (wall)
     command_timeout: 1.0           # s (wall), lockstep
     timeout_policy: hold           # hold | stop
+    lockstep_reliability: reliable # reliable | best_effort (faster; tagged resends)
+    resend_timeout: 0.02           # s (wall), lockstep resend of the tagged sensors
     stale_command_timeout: 0.05    # s (wall), realtime
     safe_command: [0.0]
     start_paused: false
+    cpus: ""                       # taskset -c list for the process, e.g. "1"; "": unchanged
+    realtime_priority: 0           # 1..99: SCHED_FIFO (needs CAP_SYS_NICE); 0: normal
 controller_node:
   ros__parameters:
     controller: zero               # zero | controller YAML file | module:Class
     mode: lockstep
+    cpus: ""                       # lockstep: the plant's CPU list runs the pair fastest
+    realtime_priority: 0
 disturbance_node:
   ros__parameters:
     speed: 17.447                  # m/s

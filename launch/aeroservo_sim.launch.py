@@ -11,6 +11,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description():
@@ -22,6 +23,8 @@ def generate_launch_description():
     controller = LaunchConfiguration('controller')
     duration = LaunchConfiguration('duration')
     use_sim_time = LaunchConfiguration('use_sim_time')
+    # a string parameter even when empty or a bare number such as '1'
+    cpus = ParameterValue(LaunchConfiguration('cpus'), value_type=str)
     return LaunchDescription([
         DeclareLaunchArgument('params', default_value=default_params,
                               description='ros__parameters YAML for the three nodes'),
@@ -34,13 +37,17 @@ def generate_launch_description():
                               description='sim seconds before the plant stops (0: never)'),
         DeclareLaunchArgument('use_sim_time', default_value='true',
                               description='disturbance node on the plant /clock'),
+        DeclareLaunchArgument('cpus', default_value='',
+                              description="CPU list for plant and controller, e.g. '1' "
+                                          "(lockstep: both on one CPU is fastest)"),
         Node(package='aeroservo_sim', executable='plant_node', name='plant_node',
              output='screen',
-             parameters=[params, {'mode': mode, 'speed': speed, 'duration': duration}]),
+             parameters=[params, {'mode': mode, 'speed': speed, 'duration': duration,
+                                 'cpus': cpus}]),
         Node(package='aeroservo_sim', executable='controller_node', name='controller_node',
              output='screen',
              # the controller keeps its own time (k dt): no /clock on the loop's critical path
-             parameters=[params, {'mode': mode, 'controller': controller}]),
+             parameters=[params, {'mode': mode, 'controller': controller, 'cpus': cpus}]),
         Node(package='aeroservo_sim', executable='disturbance_node', name='disturbance_node',
              output='screen',
              parameters=[params, {'speed': speed, 'use_sim_time': use_sim_time}]),

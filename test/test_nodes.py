@@ -31,8 +31,10 @@ def plant(domain, tmp_path, model=CONNER, **params):
                        tmp_path, name='plant')
 
 
-def controller(domain, tmp_path, spec):
+def controller(domain, tmp_path, spec, **params):
     args = ['--ros-args', '-p', f'controller:={spec}']
+    for k, v in params.items():
+        args += ['-p', f'{k}:={v}']
     return ros_process(python_cmd(module='aeroservo_sim.nodes.controller_node', args=args),
                        domain, tmp_path, name='controller')
 

@@ -6,6 +6,12 @@ YAML file (static gain matrix G or discrete state-space Ac, Bc, Cc, Dc), or a us
 ``plant_info`` topic, so the controller is built when the plant is seen.
 The controller's time is ``k * dt`` for the k-th sensor message since start or reset, which
 in lockstep is exactly the plant's sim time.
+
+In lockstep the sensors carry their step index (:func:`~aeroservo_sim.nodes.rosutil.step_tag`);
+the command echoes it, and a repeated tag (the plant resent a request whose answer it did not
+get) is answered with the cached command, so the control law never steps twice for one step.
+The sensors subscription is created when ``plant_info`` arrives, with the plant's
+``lockstep_reliability``.
 """
 import json
 import math
@@ -18,7 +24,8 @@ from std_srvs.srv import Trigger
 from ..controllers import load_controller
 from ..errors import InputError
 from . import qos
-from .rosutil import array_view_from_msg, declare, make_array, run_node
+from .cdr import ArrayEncoder, decode_array
+from .rosutil import all_finite, declare, declare_scheduling, ends_quietly, run_node
 
 __all__ = ['ControllerNode', 'main']
 
@@ -39,24 +46,36 @@ class ControllerNode(Node):
                                ('command_topic', 'actuator_command')):
             p[topic] = declare(self, topic, default, f'topic name ({default})', read_only=True)
         self.params = p
+        declare_scheduling(self)
         self.controller = None
+        self.lockstep = p['mode'] == 'lockstep'
+        self._sub = None
+        self._reliability = None
+        self._last_tag = None      # the step tag of the last answered request
         self.info = None
         self.k = 0
         self.rejected = 0
         self.pub = self.create_publisher(Float64MultiArray, p['command_topic'],
                                          qos.for_mode(p['mode'], 'command'))
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA)
-        self.create_subscription(Float64MultiArray, p['sensors_topic'], self._on_sensors,
-                                 qos.for_mode(p['mode'], 'measurement'))
         self.create_service(Trigger, '~/reset', self._srv_reset)
 
     def _on_info(self, msg):
         try:
             info = json.loads(msg.data)
             n_y, n_u, dt = len(info['sensors']), len(info['inputs']), float(info['dt'])
-        except (ValueError, KeyError, TypeError) as exc:
+            reliability = info.get('lockstep_reliability', 'reliable')
+            measurement = qos.for_mode(self.params['mode'], 'measurement', reliability)
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
             self.get_logger().error(f'unusable plant_info message: {exc}')
             return
+        if reliability != self._reliability:   # the plant's QoS: a mismatch would not match
+            if self._sub is not None:
+                self.destroy_subscription(self._sub)
+            self._sub = self.create_subscription(Float64MultiArray,
+                                                 self.params['sensors_topic'],
+                                                 self._on_sensors, measurement, raw=True)
+            self._reliability = reliability
         if self.info is not None and (n_y, n_u, dt) == self._shape:
             return
         try:
@@ -68,21 +87,38 @@ class ControllerNode(Node):
             return
         self.controller.reset()
         self.info, self._shape, self.dt = info, (n_y, n_u, dt), dt
-        self._msg = make_array(np.zeros(n_u), [i['name'] for i in info['inputs']])
+        # commands go out serialized (cdr.py), in rosutil.make_array's layout
+        self._encoder = ArrayEncoder(','.join(i['name'] for i in info['inputs']), n_u)
+        self._last = None               # the last command sent (CDR bytes)
+        self._last_tag = None
         self.get_logger().info(f'controller {self.params["controller"]!r}: {n_y} sensors -> '
                                f'{n_u} command(s), dt = {dt} s')
 
-    def _on_sensors(self, msg):
+    @ends_quietly
+    def _on_sensors(self, raw):
         if self.controller is None:
             return
-        y = array_view_from_msg(msg, self._shape[0])   # no copy: rclpy does not reuse msg
-        if y is None:
+        try:
+            y, tag = decode_array(raw)       # a read-only view of the received bytes
+        except ValueError as exc:
+            y, tag, why = None, None, f'malformed ({exc})'
+        else:
+            why = f'{len(y)} values' if len(y) != self._shape[0] else 'NaN or Inf'
+        if y is None or len(y) != self._shape[0] or not all_finite(y):
             self.rejected += 1
-            self.get_logger().warning(f'rejected a sensor message of {len(msg.data)} values',
+            self.get_logger().warning(f'rejected a sensor message: {why}, expected '
+                                      f'{self._shape[0]} finite values',
                                       throttle_duration_sec=1.0)
             return
+        if not self.lockstep:
+            tag = None
+        elif tag is not None and tag == self._last_tag:
+            self.pub.publish(self._last)     # a resent request: the same answer again
+            return
         try:
-            u = np.asarray(self.controller.step(self.k * self.dt, y), float).reshape(-1)
+            # a writable copy: a user's law may work on its input in place
+            u = np.asarray(self.controller.step(self.k * self.dt, y.copy()),
+                           float).reshape(-1)
         except Exception as exc:  # a user's control law must not take the node down
             self.get_logger().error(f'controller step failed: {exc!r}',
                                     throttle_duration_sec=1.0)
@@ -93,13 +129,15 @@ class ControllerNode(Node):
             self.get_logger().warning('the control law returned a bad command; not sent',
                                       throttle_duration_sec=1.0)
             return
-        self._msg.data = values
-        self.pub.publish(self._msg)
+        # tagged with the request's step (untagged for a plant that does not tag)
+        self._last, self._last_tag = self._encoder.encode(values, tag), tag
+        self.pub.publish(self._last)
 
     def _srv_reset(self, request, response):
         if self.controller is not None:
             self.controller.reset()
         self.k = 0
+        self._last_tag = None
         response.success = True
         response.message = 'controller reset'
         return response

@@ -31,8 +31,9 @@ from ..errors import InputError
 from ..model import load_model
 from ..simulate import Simulator, initial_state
 from . import qos
-from .rosutil import (JitterStats, array_from_msg, array_view_from_msg, declare, make_array,
-                      run_node, set_sim_time)
+from .cdr import ArrayEncoder, decode_array, encode_clock, encode_int32
+from .rosutil import (JitterStats, all_finite, array_from_msg, declare, declare_scheduling,
+                      ends_quietly, run_node)
 
 __all__ = ['PlantNode', 'main', 'MODES']
 
@@ -91,6 +92,15 @@ class PlantNode(Node):
                                        range=(0.001, 3600.0))
         p['timeout_policy'] = declare(self, 'timeout_policy', 'hold',
                                       'lockstep on timeout: hold (last command) | stop')
+        p['lockstep_reliability'] = declare(
+            self, 'lockstep_reliability', 'reliable',
+            'lockstep QoS of sensors, parameters, region, state and command: reliable | '
+            'best_effort (faster; losses recovered by tagged resends)', read_only=True)
+        p['resend_timeout'] = declare(
+            self, 'resend_timeout', 0.02,
+            'lockstep, best_effort: resend the step-tagged sensors after this wall time '
+            'without an answer (to a controller that tags its commands) [s]',
+            range=(0.001, 3600.0))
         p['stale_command_timeout'] = declare(
             self, 'stale_command_timeout', 0.05,
             'realtime: a command older than this [s] is replaced by safe_command',
@@ -110,6 +120,11 @@ class PlantNode(Node):
             raise InputError(f'must be one of {MODES}, got {p["mode"]!r}', 'plant_node', 'mode')
         if p['timeout_policy'] not in ('hold', 'stop'):
             raise InputError("must be 'hold' or 'stop'", 'plant_node', 'timeout_policy')
+        if p['lockstep_reliability'] not in qos.RELIABILITIES:
+            raise InputError(f'must be one of {qos.RELIABILITIES}, got '
+                             f'{p["lockstep_reliability"]!r}', 'plant_node',
+                             'lockstep_reliability')
+        declare_scheduling(self)
         # -- core objects -------------------------------------------------------------------
         self.model = load_model(p['model'])
         db_path = p['database'] or os.path.join(
@@ -144,7 +159,7 @@ class PlantNode(Node):
         self.safe_command = safe if safe.size == self.nc else np.zeros(self.nc)
         self.has_gust = self.model.aero.has_gust
         self.counters = {'rejected': 0, 'timeouts': 0, 'stale': 0, 'overruns': 0,
-                         'missed': 0}
+                         'missed': 0, 'resends': 0, 'duplicates': 0}
         self.paused = bool(p['start_paused'])
         self._last_warning = {}
         self.finished = False
@@ -152,14 +167,14 @@ class PlantNode(Node):
         self._jitter = JitterStats(p['dt'])
         labels = self.sim.sub.outputs
         # -- publishers and subscriptions ---------------------------------------------------
+        measurement = qos.for_mode(p['mode'], 'measurement', p['lockstep_reliability'])
         self.pub_sensors = self.create_publisher(Float64MultiArray, p['sensors_topic'],
-                                                 qos.for_mode(p['mode'], 'measurement'))
+                                                 measurement)
         self.pub_params = self.create_publisher(Float64MultiArray, p['parameters_topic'],
-                                                qos.for_mode(p['mode'], 'measurement'))
-        self.pub_region = self.create_publisher(Int32, p['region_topic'],
-                                                qos.for_mode(p['mode'], 'measurement'))
+                                                measurement)
+        self.pub_region = self.create_publisher(Int32, p['region_topic'], measurement)
         self.pub_state = (self.create_publisher(Float64MultiArray, p['state_topic'],
-                                                qos.for_mode(p['mode'], 'measurement'))
+                                                measurement)
                           if p['publish_state'] else None)
         self.pub_status = self.create_publisher(String, p['status_topic'], qos.STATUS)
         self.pub_info = self.create_publisher(String, p['info_topic'], qos.METADATA)
@@ -167,7 +182,7 @@ class PlantNode(Node):
                           if p['mode'] != 'realtime' else None)
         self.sub_command = self.create_subscription(
             Float64MultiArray, p['command_topic'], self._on_command,
-            qos.for_mode(p['mode'], 'command'))
+            qos.for_mode(p['mode'], 'command', p['lockstep_reliability']), raw=True)
         self.create_subscription(Float64MultiArray, p['pilot_topic'], self._on_pilot,
                                  qos.COMMAND)
         self.create_subscription(Float64MultiArray, p['gust_topic'], self._on_gust, qos.COMMAND)
@@ -175,18 +190,24 @@ class PlantNode(Node):
         self.create_service(SetBool, '~/pause', self._srv_pause)
         self.create_service(Trigger, '~/step', self._srv_step)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._msg_sensors = make_array(np.zeros(len(labels)), labels)
-        self._msg_params = make_array(np.zeros(len(self.sim.sub.Cv)),
-                                      [q.name for q in self.model.nonlinear_parameters])
-        self._msg_state = make_array(np.zeros(self.sim.sub.n_states), self.sim.sub.states)
-        self._msg_clock = Clock()
-        self._msg_region = Int32()
+        self.lockstep = p['mode'] == 'lockstep'
+        # The per-step messages travel serialized (cdr.py: no message objects on the hot
+        # path); the layout is rosutil.make_array's. In lockstep the sensors carry the step
+        # index they belong to (rosutil.step_tag).
+        self._enc_sensors = ArrayEncoder(','.join(labels), len(labels))
+        self._enc_params = ArrayEncoder(
+            ','.join(q.name for q in self.model.nonlinear_parameters), len(self.sim.sub.Cv))
+        self._enc_state = ArrayEncoder(','.join(self.sim.sub.states), self.sim.sub.n_states)
+        self._sensors_raw = None           # the last sensors sent (resent as they are)
         self._publish_info()
         # -- timers -------------------------------------------------------------------------
         self.create_timer(p['status_period'], self._publish_status)
         mode = p['mode']
         self._waiting = False
         self._answered = True
+        self._peer_tags = False       # the controller tags its commands: resends are safe
+        # reliable QoS delivers every message once matched: resend only at start-up there
+        self._resend = p['lockstep_reliability'] == 'best_effort'
         self._started = mode != 'lockstep'
         if mode == 'realtime':
             self.create_timer(p['dt'], self._on_tick)
@@ -194,8 +215,9 @@ class PlantNode(Node):
             self.create_timer(1e-4, self._on_freerun)
         else:
             self._start_timer = self.create_timer(0.05, self._lockstep_start)
-            self._watchdog = self.create_timer(min(0.05, p['command_timeout'] / 4),
-                                               self._lockstep_watchdog)
+            self._watchdog = self.create_timer(
+                min(0.05, p['command_timeout'] / 4, p['resend_timeout'] / 2),
+                self._lockstep_watchdog)
         self.get_logger().info(f'{self.model.name} at {self.sim.speed} m/s, dt = {p["dt"]} s, '
                                f'{mode} mode, {len(self.model.regions)} regions')
 
@@ -205,6 +227,7 @@ class PlantNode(Node):
             'model': self.model.name, 'model_file': os.path.abspath(self.params['model']),
             'model_hash': self.model.content_hash, 'dt': self.params['dt'],
             'mode': self.params['mode'],
+            'lockstep_reliability': self.params['lockstep_reliability'],
             'sensors': [{'name': o.name, 'unit': o.unit, 'kind': o.kind}
                         for o in self.model.outputs],
             'inputs': [{'name': i.name, 'unit': i.unit} for i in self.model.inputs],
@@ -237,17 +260,14 @@ class PlantNode(Node):
     def _publish_all(self):
         sim = self.sim
         if self.pub_clock is not None:
-            set_sim_time(self._msg_clock.clock, sim.t)
-            self.pub_clock.publish(self._msg_clock)
-        self._msg_sensors.data = self.sim.outputs(self._inputs()).tolist()
-        self.pub_sensors.publish(self._msg_sensors)
-        self._msg_params.data = self.sim.parameters().tolist()
-        self.pub_params.publish(self._msg_params)
-        self._msg_region.data = int(sim.region)
-        self.pub_region.publish(self._msg_region)
+            self.pub_clock.publish(encode_clock(sim.t))
+        self._sensors_raw = raw = self._enc_sensors.encode(
+            sim.outputs(self._inputs()).tolist(), sim.k if self.lockstep else None)
+        self.pub_sensors.publish(raw)
+        self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist()))
+        self.pub_region.publish(encode_int32(int(sim.region)))
         if self.pub_state is not None:
-            self._msg_state.data = sim.x.tolist()
-            self.pub_state.publish(self._msg_state)
+            self.pub_state.publish(self._enc_state.encode(sim.x.tolist()))
 
     def status(self):
         jitter = self._jitter
@@ -261,6 +281,7 @@ class PlantNode(Node):
                 'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': jitter.max_us,
                 'periods': jitter.count, **self.counters}
 
+    @ends_quietly
     def _publish_status(self):
         try:
             self.pub_status.publish(String(data=json.dumps(self.status())))
@@ -295,6 +316,7 @@ class PlantNode(Node):
             self.get_logger().info(f'finished: {self.sim.k} steps, t = {self.sim.t:.4f} s')
             self.context.try_shutdown()     # ends the spin: the process exits with status 0
 
+    @ends_quietly
     def _on_tick(self):
         now = time.perf_counter()
         missed = self._jitter.tick(now)
@@ -315,6 +337,7 @@ class PlantNode(Node):
             self._publish_outputs()
         self._finish_if_done()
 
+    @ends_quietly
     def _on_freerun(self):
         if self.paused:
             return
@@ -342,19 +365,33 @@ class PlantNode(Node):
     def _request(self):
         self._publish_outputs()
         self._waiting = True
-        self._wait_since = time.perf_counter()
+        self._wait_since = self._sent = time.perf_counter()
 
+    @ends_quietly
     def _lockstep_watchdog(self):
         if not self._waiting or self.paused:
             return
-        waited = time.perf_counter() - self._wait_since
-        if not self._answered and waited > 0.2:
-            # discovery completes on the two sides at different moments, so the very first
-            # request can be lost although both sides look matched: ask again (the controller
-            # has not seen a sensor message yet, so nothing is counted twice)
-            self._request()
+        now = time.perf_counter()
+        if not self._answered:
+            if now - self._sent > 0.2:
+                # discovery completes on the two sides at different moments, so the very first
+                # request can be lost although both sides look matched: ask again (the
+                # controller has not answered anything yet, so nothing is counted twice)
+                self._request()
             return
-        if waited < self.params['command_timeout']:
+        if self._resend and self._peer_tags \
+                and now - self._sent > self.params['resend_timeout']:
+            # best effort: the request or its answer was lost, or is late: send the same
+            # tagged sensors again; the controller answers a repeated tag from its cache
+            try:
+                self.pub_sensors.publish(self._sensors_raw)
+            except Exception:
+                if self.context.ok():
+                    raise
+                return
+            self._sent = now
+            self.counters['resends'] += 1
+        if now - self._wait_since < self.params['command_timeout']:
             return
         self.counters['timeouts'] += 1
         if self.params['timeout_policy'] == 'stop':
@@ -386,13 +423,23 @@ class PlantNode(Node):
             self.get_logger().warning(f'rejected a message on {topic}: {reason} '
                                       f'({self.counters["rejected"]} rejected so far)')
 
-    def _on_command(self, msg):
-        u = array_view_from_msg(msg, self.nc)     # no copy: a received message is not reused
-        if u is None:
-            self._reject(self.params['command_topic'],
-                         f'expected {self.nc} finite value(s), got {len(msg.data)}'
-                         f'{"" if len(msg.data) != self.nc else " containing NaN or Inf"}')
+    @ends_quietly
+    def _on_command(self, raw):
+        try:
+            u, tag = decode_array(raw)             # a read-only view of the received bytes
+        except ValueError as exc:
+            self._reject(self.params['command_topic'], f'malformed message: {exc}')
             return
+        if len(u) != self.nc or not all_finite(u):
+            self._reject(self.params['command_topic'],
+                         f'expected {self.nc} finite value(s), got {len(u)}'
+                         f'{"" if len(u) != self.nc else " containing NaN or Inf"}')
+            return
+        if tag is not None:
+            self._peer_tags = True
+            if self.lockstep and tag != self.sim.k:
+                self.counters['duplicates'] += 1    # the answer to an earlier (resent) request
+                return
         self.command = u
         self._answered = True
         self._last_command_wall = time.perf_counter()

@@ -16,7 +16,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 __all__ = [
     'CLOCK', 'COMMAND', 'LOCKSTEP', 'LOCKSTEP_BEST_EFFORT', 'LOCKSTEP_RELIABLE', 'MEASUREMENT',
-    'METADATA', 'STATUS', 'STREAM', 'for_mode',
+    'METADATA', 'RELIABILITIES', 'STATUS', 'STREAM', 'for_mode',
 ]
 
 # Sensor outputs, nonlinear parameters and state in realtime mode: a newer sample supersedes
@@ -40,10 +40,12 @@ COMMAND = QoSProfile(
 
 # Lockstep ping-pong (plant sensors -> controller command -> plant step ...): exactly one
 # message in flight per direction, so depth 1 (any depth behaves the same in strict lockstep).
-# RELIABLE by default (LOCKSTEP): best effort measured ~35 % more round trips/s on the idle
-# machine but no gain under CPU contention (EventsExecutor, 2 processes: ~4.1 k/s reliable vs
-# ~3.0 k/s best effort, medians of 3), and one lost message stalls the loop until a timeout.
-# LOCKSTEP_BEST_EFFORT only with a resend-on-timeout in both peers.
+# RELIABLE by default (LOCKSTEP): every subscriber matches it, and a recorder gets every step.
+# BEST_EFFORT (plant parameter lockstep_reliability: best_effort) skips the acknowledgement
+# traffic: 1.4-1.7x the round trips/s of reliable when plant and controller share a CPU
+# (bench/ros_plant.py), no gain when they do not. A lost message is recovered by the plant's
+# resend of the step-tagged request (rosutil.step_tag), which a tagging controller answers from
+# its cache, so the loop stays deterministic.
 LOCKSTEP_RELIABLE = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     history=HistoryPolicy.KEEP_LAST, depth=1,
@@ -98,7 +100,10 @@ _BY_MODE = {
 }
 
 
-def for_mode(mode, role):
+RELIABILITIES = ('reliable', 'best_effort')
+
+
+def for_mode(mode, role, reliability='reliable'):
     """Return the profile of a plant topic for a simulation mode.
 
     Parameters
@@ -108,6 +113,9 @@ def for_mode(mode, role):
     role : {'measurement', 'command'}
         ``'measurement'`` for plant outputs (sensors, parameters, state), ``'command'`` for
         actuator commands into the plant.
+    reliability : {'reliable', 'best_effort'}
+        The plant's ``lockstep_reliability``: in lockstep mode ``'best_effort'`` gives
+        :data:`LOCKSTEP_BEST_EFFORT` for both roles; ignored in the other modes.
 
     Returns
     -------
@@ -118,6 +126,12 @@ def for_mode(mode, role):
     ValueError
         On an unknown mode or role.
     """
+    if reliability not in RELIABILITIES:
+        raise ValueError(f'lockstep reliability must be one of {RELIABILITIES}, '
+                         f'got {reliability!r}')
+    if mode == 'lockstep' and reliability == 'best_effort' and role in ('measurement',
+                                                                       'command'):
+        return LOCKSTEP_BEST_EFFORT
     try:
         return _BY_MODE[(mode, role)]
     except KeyError:

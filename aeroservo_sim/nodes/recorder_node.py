@@ -139,6 +139,10 @@ class RecorderNode(Node):
                             "the plant's mode (QoS and time source): realtime | lockstep | "
                             "freerun; empty: run_parameters['mode'], else lockstep",
                             read_only=True)
+        p['lockstep_reliability'] = declare(
+            self, 'lockstep_reliability', '',
+            "the plant's lockstep_reliability (reliable | best_effort); empty: "
+            "run_parameters['lockstep_reliability'], else reliable", read_only=True)
         p['run_parameters'] = declare(self, 'run_parameters', '{}',
                                       "JSON object: the run's parameters, stored in the bag",
                                       read_only=True)
@@ -175,6 +179,11 @@ class RecorderNode(Node):
         if mode not in MODES:
             raise InputError(f'must be one of {MODES}, got {mode!r}', 'recorder_node', 'mode')
         self.mode = mode
+        reliability = (p['lockstep_reliability'] or run_parameters.get('lockstep_reliability')
+                       or 'reliable')
+        if reliability not in qos.RELIABILITIES:
+            raise InputError(f'must be one of {qos.RELIABILITIES}, got {reliability!r}',
+                             'recorder_node', 'lockstep_reliability')
         self.sim_time = mode != 'realtime'
         self.run_parameters = run_parameters
         self.plant_info = None
@@ -195,8 +204,8 @@ class RecorderNode(Node):
         self.writer = writer
         self.output = output
         depth = p['history_depth']
-        measurement = qos.for_mode(mode, 'measurement')
-        command = qos.for_mode(mode, 'command')
+        measurement = qos.for_mode(mode, 'measurement', reliability)
+        command = qos.for_mode(mode, 'command', reliability)
         # (parameter, type, profile of the publisher); every per-step topic first
         topics = [('clock_topic', Clock, qos.CLOCK)] if self.sim_time else []
         topics += [('sensors_topic', Float64MultiArray, measurement),

@@ -13,10 +13,33 @@ The layout is built once (:func:`make_array`) and the message is reused: in the 
 ``msg.data`` changes (:func:`set_data`, or ``msg.data = values.tolist()``).  Receivers check the
 length and finiteness with :func:`array_from_msg` and may read the names with
 :func:`labels_from_msg`.
+
+Lockstep step tags
+------------------
+In lockstep mode the plant's ``sensors`` and the controller's ``actuator_command`` carry the
+step index k they belong to, in a second, unit layout dimension (the array shape becomes
+``(n, 1)``: the data are unchanged)::
+
+    layout.dim[1].label = 'step=1234'
+    layout.dim[1].size  = 1
+    layout.dim[1].stride = 1
+
+A controller answers the sensors of step k with a command tagged k (:func:`step_tag`,
+:func:`set_step_tag`). The tags make resends safe: a resent request is answered from a cache
+instead of stepping the control law twice, and a late duplicate answer is recognised by the
+plant. Untagged commands (a controller that does not know the convention) are accepted as the
+answer to the current step.
+
+Process scheduling
+------------------
+:func:`apply_scheduling` pins every thread of the process to a set of CPUs and / or gives it
+a SCHED_FIFO priority (the nodes' ``cpus`` and ``realtime_priority`` parameters).
 """
 import array
 import contextlib
+import errno
 import fcntl
+import functools
 import sys
 import tempfile
 import threading
@@ -32,16 +55,20 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
+from .cdr import STEP_TAG   # the prefix of the step tag's label, 'step='
+
 try:
     from rclpy.experimental import EventsExecutor
 except ImportError:  # rclpy older than Jazzy
     EventsExecutor = None
 
 __all__ = [
-    'BackgroundNode', 'JitterStats', 'array_from_msg', 'array_view_from_msg', 'declare',
-    'labels_from_msg', 'make_array', 'make_executor', 'reserve_domain', 'run_node', 'set_data',
-    'set_sim_time', 'sim_time_msg', 'spin',
+    'BackgroundNode', 'JitterStats', 'all_finite', 'apply_scheduling', 'array_from_msg',
+    'declare', 'declare_scheduling', 'ends_quietly', 'labels_from_msg', 'make_array',
+    'make_executor', 'parse_cpus', 'reserve_domain', 'run_node', 'set_data', 'set_step_tag',
+    'sim_time_msg', 'spin', 'step_tag',
 ]
+
 
 #: Environment variable overriding the executor choice of :func:`make_executor`.
 EXECUTOR_ENV = 'AEROSERVO_EXECUTOR'
@@ -51,7 +78,7 @@ EXECUTOR_ENV = 'AEROSERVO_EXECUTOR'
 _SPIN_SLICE = 0.5
 
 
-def make_array(values, labels=None):
+def make_array(values, labels=None, *, tagged=False):
     """Build a Float64MultiArray whose single layout dimension names its channels.
 
     Parameters
@@ -61,6 +88,9 @@ def make_array(values, labels=None):
     labels : sequence of str or str, optional
         Channel names, joined with ``','`` into ``dim[0].label`` (a str is used as is).
         None leaves the label empty.
+    tagged : bool, optional
+        Add the unit dimension of the lockstep step tag (``'step=0'``; see
+        :func:`set_step_tag`).
 
     Returns
     -------
@@ -84,10 +114,34 @@ def make_array(values, labels=None):
         if any(',' in x for x in labels):
             raise ValueError(f'a channel label must not contain a comma: {labels}')
         label = ','.join(labels)
-    dim = MultiArrayDimension(label=label, size=data.size, stride=data.size)
-    msg = Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0))
+    dims = [MultiArrayDimension(label=label, size=data.size, stride=data.size)]
+    if tagged:
+        dims.append(MultiArrayDimension(label=f'{STEP_TAG}0', size=1, stride=1))
+    msg = Float64MultiArray(layout=MultiArrayLayout(dim=dims, data_offset=0))
     set_data(msg, data)
     return msg
+
+
+def set_step_tag(msg, k):
+    """Set the lockstep step tag of a message made with ``make_array(..., tagged=True)``."""
+    msg.layout.dim[1].label = f'{STEP_TAG}{k}'
+    return msg
+
+
+def step_tag(msg):
+    """Return the lockstep step tag of a Float64MultiArray, or None if it has none.
+
+    A tag is a second layout dimension of size 1 labelled ``'step=<k>'`` with k >= 0; anything
+    else (no second dimension, another label, a malformed number) counts as untagged.
+    """
+    dims = msg.layout.dim
+    if len(dims) != 2:
+        return None
+    label = dims[1].label
+    if not label.startswith(STEP_TAG):
+        return None
+    digits = label[len(STEP_TAG):]
+    return int(digits) if digits.isdigit() and digits.isascii() else None
 
 
 def set_data(msg, values):
@@ -163,40 +217,14 @@ def array_from_msg(msg, n=None, *, topic=None, strict=False):
     return None
 
 
-def array_view_from_msg(msg, n=None):
-    """Like :func:`array_from_msg` (non-strict) but without the copy: the hot-path reader.
-
-    Returns a float64 view of ``msg.data`` (shares its memory; a received message is a fresh
-    object that rclpy does not reuse, so the view can be kept), or None if the
-    length is not ``n`` or a value is NaN or infinite.  For a few values the check runs on the
-    Python floats, which is several times faster than ``np.isfinite(...).all()``.
-
-    Parameters
-    ----------
-    msg : std_msgs.msg.Float64MultiArray
-    n : int, optional
-        Required number of values; None accepts any length.
-
-    Returns
-    -------
-    numpy.ndarray or None
-    """
-    data = msg.data
-    if n is not None and len(data) != n:
-        return None
-    if len(data) <= 16:
-        for value in data:
-            if not _isfinite(value):
-                return None
-        values = np.frombuffer(data, dtype=np.float64)
-    else:
-        values = np.frombuffer(data, dtype=np.float64)
-        if not np.isfinite(values).all():
-            return None
-    return values
-
-
 _isfinite = math.isfinite
+
+
+def all_finite(values):
+    """True if no value of a float64 array is NaN or infinite (fast for a few values)."""
+    if len(values) <= 16:
+        return all(map(_isfinite, values.tolist()))
+    return bool(np.isfinite(values).all())
 
 
 class JitterStats:
@@ -265,8 +293,8 @@ class JitterStats:
         """``jitter_p50_us``, ``jitter_p99_us``, ``jitter_max_us``, ``missed``, ``overruns``,
         ``ticks``."""
         p50, p99 = self.percentile([50, 99])
-        return {'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': self.max_us, 'missed': self.missed,
-                'overruns': self.overruns, 'ticks': self.count}
+        return {'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': self.max_us,
+                'missed': self.missed, 'overruns': self.overruns, 'ticks': self.count}
 
 
 def declare(node, name, default, description, *, read_only=False, range=None, integer=False):
@@ -325,6 +353,134 @@ def _coerce_integer_override(node, name):
         overrides[name] = Parameter(name, Parameter.Type.DOUBLE, float(override.value))
 
 
+def parse_cpus(text):
+    """Parse a CPU list as ``taskset -c`` writes it: ``'0'``, ``'0,1'``, ``'0-3,6'``.
+
+    Returns
+    -------
+    set of int
+        Empty for an empty or blank string (meaning: leave the affinity alone).
+
+    Raises
+    ------
+    ValueError
+        On anything else, naming the offending item.
+    """
+    cpus = set()
+    for item in str(text).replace(' ', '').split(','):
+        if not item:
+            continue
+        lo, sep, hi = item.partition('-')
+        if not lo.isdigit() or (sep and not hi.isdigit()):
+            raise ValueError(f'expected CPU numbers like 0 or 0,1 or 0-3, got {item!r}')
+        lo, hi = int(lo), int(hi) if sep else int(lo)
+        if hi < lo:
+            raise ValueError(f'empty CPU range {item!r}')
+        cpus.update(range(lo, hi + 1))
+    return cpus
+
+
+def apply_scheduling(cpus=(), priority=0):
+    """Pin every thread of this process to ``cpus`` and / or make it SCHED_FIFO ``priority``.
+
+    rcl and the DDS implementation start their threads in ``rclpy.init`` and when a node is
+    created, so a node that calls this from its constructor must apply it to all threads of
+    the process (``/proc/self/task``), not only the calling one; threads started later (the
+    executor's) inherit the settings of the thread that starts them.
+
+    Why pin: in lockstep only one of plant and controller works at any moment, so putting
+    both on one CPU replaces every cross-CPU wake-up (tens of microseconds on a virtual
+    machine) by a same-CPU context switch. Why SCHED_FIFO: a realtime plant's timer then
+    preempts ordinary processes. It needs CAP_SYS_NICE (or an rtprio limit).
+
+    Parameters
+    ----------
+    cpus : iterable of int
+        CPUs to run on; empty leaves the affinity alone.
+    priority : int
+        1..99 for SCHED_FIFO; 0 leaves the scheduling policy alone.
+
+    Returns
+    -------
+    list of str
+        Problems that did not stop the node (no permission): one message each, to be logged.
+
+    Raises
+    ------
+    ValueError
+        If a CPU is not available to this process, or the priority is out of range.
+    """
+    cpus = set(cpus)
+    if not 0 <= int(priority) <= 99:
+        raise ValueError(f'must be 0 (normal) or 1..99 (SCHED_FIFO), got {priority}')
+    if cpus:
+        present = set(range(os.cpu_count() or 1))
+        if not cpus <= present:
+            raise ValueError(f'CPU(s) {sorted(cpus - present)} not available; this machine '
+                             f'has CPUs 0..{max(present)}')
+    problems = []
+    try:
+        threads = [int(t) for t in os.listdir('/proc/self/task')]
+    except OSError:
+        threads = [0]
+    for tid in threads:
+        try:
+            if cpus:
+                os.sched_setaffinity(tid, cpus)
+            if priority:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except ProcessLookupError:   # a thread that ended meanwhile
+            continue
+        except OSError as exc:
+            if exc.errno == errno.EINVAL and cpus:     # e.g. none of them in our cpuset
+                raise ValueError(f'cannot run on CPU(s) {sorted(cpus)}: {exc.strerror}; '
+                                 f'allowed: {sorted(os.sched_getaffinity(0))}') from None
+            raise
+        except PermissionError as exc:
+            problems.append(f'SCHED_FIFO priority {priority} not permitted ({exc.strerror}); '
+                            'running with normal scheduling (needs CAP_SYS_NICE or an '
+                            'rtprio limit)')
+            break
+    return problems
+
+
+def declare_scheduling(node):
+    """Declare a node's ``cpus`` and ``realtime_priority`` parameters and apply them.
+
+    Raises
+    ------
+    aeroservo_sim.errors.InputError
+        On a malformed CPU list, an unavailable CPU or a priority out of range (the node's
+        name and the parameter are named).
+    """
+    from ..errors import InputError
+    name = node.get_name()
+    text = declare(node, 'cpus', '', "CPUs for every thread of this node's process, as "
+                   "taskset -c: '0', '0,1', '0-3'; empty: unchanged", read_only=True)
+    priority = declare(node, 'realtime_priority', 0, 'SCHED_FIFO priority 1..99 for every '
+                       'thread of the process; 0: normal scheduling', read_only=True,
+                       integer=True)
+    if not 0 <= priority <= 99:
+        raise InputError(f'must be 0 (normal) or 1..99 (SCHED_FIFO), got {priority}', name,
+                         'realtime_priority')
+    try:
+        cpus = parse_cpus(text)
+    except ValueError as exc:
+        raise InputError(str(exc), name, 'cpus') from None
+    try:
+        problems = apply_scheduling(cpus, priority)
+    except ValueError as exc:
+        raise InputError(str(exc), name, 'cpus') from None
+    for problem in problems:
+        node.get_logger().warning(f'realtime_priority: {problem}')
+    if cpus or (priority and not problems):
+        node.get_logger().info(
+            'scheduling: ' + ', '.join(filter(None, [
+                f'CPUs {sorted(cpus)}' if cpus else '',
+                f'SCHED_FIFO {priority}' if priority and not problems else ''])))
+    return cpus, (0 if problems else priority)
+
+
 def sim_time_msg(t_seconds):
     """Convert a simulation time in seconds into a ``builtin_interfaces/Time``.
 
@@ -341,25 +497,6 @@ def sim_time_msg(t_seconds):
         raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
     sec, nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
-
-
-def set_sim_time(msg, t_seconds):
-    """Fill a preallocated ``builtin_interfaces/Time`` in place (as :func:`sim_time_msg`).
-
-    Parameters
-    ----------
-    msg : builtin_interfaces.msg.Time
-    t_seconds : float
-
-    Returns
-    -------
-    builtin_interfaces.msg.Time
-        ``msg``.
-    """
-    if not t_seconds >= 0.0 or math.isinf(t_seconds):
-        raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
-    msg.sec, msg.nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
-    return msg
 
 
 def make_executor(context=None, kind=None):
@@ -440,8 +577,31 @@ def _spin_nodes(nodes, executor):
                 executor.spin_until_future_complete(executor.create_future(), _SPIN_SLICE)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # a signal in the middle of the EventsExecutor's C++ -> Python call surfaces as a
+        # pybind11 RuntimeError ("Unable to convert call argument ..."): a shutdown, not a
+        # failure, once the context is down
+        if context.ok():
+            raise
     finally:
         executor.shutdown()
+
+
+def ends_quietly(callback):
+    """Decorate a node's callback method: Ctrl-C inside it shuts the node down quietly.
+
+    rclpy's SIGINT handler shuts the context down and then lets Python raise
+    KeyboardInterrupt wherever the main thread is; inside a callback the executor would log
+    it as ``[FATAL] Exception in ... callback``. The wrapper turns it into
+    ``context.try_shutdown()``, which ends :func:`spin` as usual.
+    """
+    @functools.wraps(callback)
+    def wrapper(self, *args):
+        try:
+            return callback(self, *args)
+        except KeyboardInterrupt:
+            self.context.try_shutdown()
+    return wrapper
 
 
 def run_node(node_class, args=None):

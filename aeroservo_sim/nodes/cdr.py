@@ -1,0 +1,177 @@
+"""Serialized (CDR) forms of the hot-path messages, without building message objects.
+
+rclpy turns every received ``std_msgs/Float64MultiArray`` into Python objects (the array, its
+layout and one object per dimension): ~10-15 us per message on the development machine,
+more than the plant's step itself. The lockstep loop therefore moves its per-step messages
+as serialized bytes: ``create_subscription(..., raw=True)`` hands the callback the CDR bytes,
+``publisher.publish(bytes)`` sends bytes, and this module reads and writes exactly the bytes
+that ``rclpy.serialization.serialize_message`` would (checked byte for byte in
+test/test_cdr.py). Pure Python: no rclpy import.
+
+Format (OMG CDR, XCDR1, as rmw_fastrtps writes it): a 4-byte encapsulation header
+(``00 01 00 00`` little endian, ``00 00 00 00`` big endian), then the fields, each primitive
+aligned to its size relative to the end of the header; a string is a uint32 length that
+counts the terminating NUL, the bytes and the NUL; a sequence is a uint32 count and the
+elements.
+
+``Float64MultiArray`` = ``layout`` (sequence of ``MultiArrayDimension {string label; uint32
+size; uint32 stride}``, ``uint32 data_offset``), ``float64[] data``. ``Int32`` = ``int32``.
+``rosgraph_msgs/Clock`` = ``builtin_interfaces/Time {int32 sec; uint32 nanosec}``.
+"""
+import math
+import struct
+
+import numpy as np
+
+__all__ = ['ArrayEncoder', 'STEP_TAG', 'decode_array', 'encode_clock', 'encode_int32']
+
+#: Label prefix of the lockstep step tag (the second layout dimension; see rosutil).
+STEP_TAG = 'step='
+_STEP_TAG = STEP_TAG.encode()
+
+_LE = b'\x00\x01\x00\x00'          # CDR little endian encapsulation, options 0
+_U32 = struct.Struct('<I')
+_UNIT_DIM_TAIL = struct.pack('<II', 1, 1)     # size 1, stride 1 of the tag dimension
+_CLOCK = struct.Struct('<iI')
+_INT32 = struct.Struct('<i')
+_MAX_DIMS = 32
+
+
+def _string(text, offset):
+    """CDR bytes of a string field starting at ``offset``; returns (bytes, new offset)."""
+    raw = text.encode('utf-8') + b'\x00'
+    out = _U32.pack(len(raw)) + raw
+    end = offset + len(out)
+    pad = -end % 4
+    return out + b'\x00' * pad, end + pad
+
+
+class ArrayEncoder:
+    """Serialize ``Float64MultiArray`` messages of fixed channel names and length.
+
+    The layout is the one of :func:`~aeroservo_sim.nodes.rosutil.make_array`: one dimension
+    labelled with the channel names, and with ``tag`` a second, unit dimension labelled
+    ``'step=<k>'``.
+
+    Parameters
+    ----------
+    label : str
+        ``dim[0].label`` (channel names joined by ``','``).
+    n : int
+        Number of values.
+    """
+
+    def __init__(self, label, n):
+        self.n = int(n)
+        self._values = struct.Struct(f'<{self.n}d')
+        dim0, offset = _string(label, 4)
+        dim0 += struct.pack('<II', self.n, self.n)
+        offset += 8
+        self._offset = offset                      # after dim[0], relative to the body
+        count = _U32.pack(self.n)
+        # untagged: dims = 1, dim[0], data_offset, data count, padding to 8 for the doubles
+        plain_end = offset + 8
+        self._plain = (_LE + _U32.pack(1) + dim0 + _U32.pack(0) + count
+                       + b'\x00' * (-plain_end % 8))
+        self._tagged_head = _LE + _U32.pack(2) + dim0
+        self._count = count
+
+    def encode(self, values, tag=None):
+        """CDR bytes of the message with ``values`` (a sequence of n floats) and a step tag.
+
+        Parameters
+        ----------
+        values : sequence of float
+            Exactly n values (a list is fastest).
+        tag : int, optional
+            Step index for ``dim[1]``; None: untagged (one dimension).
+        """
+        data = self._values.pack(*values)
+        if tag is None:
+            return self._plain + data
+        text = b'%s%d\x00' % (_STEP_TAG, tag)
+        end = self._offset + 4 + len(text)
+        pad = -end % 4
+        end += pad + 16                 # size, stride, data_offset, data count
+        return b''.join((self._tagged_head, _U32.pack(len(text)), text, b'\x00' * pad,
+                         _UNIT_DIM_TAIL, b'\x00\x00\x00\x00', self._count,
+                         b'\x00' * (-end % 8), data))
+
+
+def encode_int32(value):
+    """CDR bytes of a ``std_msgs/Int32``."""
+    return _LE + _INT32.pack(value)
+
+
+def encode_clock(t_seconds):
+    """CDR bytes of a ``rosgraph_msgs/Clock`` at ``t_seconds`` (>= 0, rounded to 1 ns)."""
+    if not t_seconds >= 0.0 or math.isinf(t_seconds):
+        raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
+    sec, nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
+    if sec >= 2**31:
+        raise ValueError(f'sim time {t_seconds} s does not fit builtin_interfaces/Time')
+    return _LE + _CLOCK.pack(sec, nanosec)
+
+
+def decode_array(raw):
+    """Read a serialized ``Float64MultiArray``: its data and its lockstep step tag.
+
+    Parameters
+    ----------
+    raw : bytes
+        The CDR bytes (encapsulation header included), as a raw subscription receives them.
+
+    Returns
+    -------
+    values : numpy.ndarray
+        The data, float64 (a read-only view of ``raw`` for little-endian messages).
+    tag : int or None
+        The step tag: a second layout dimension labelled ``'step=<digits>'`` with exactly two
+        dimensions; None otherwise.
+
+    Raises
+    ------
+    ValueError
+        If the bytes are not a well-formed ``Float64MultiArray`` (unknown encapsulation,
+        truncated, a length that runs past the end, more than 32 dimensions).
+    """
+    size = len(raw)
+    if size < 12 or raw[0] != 0 or raw[1] not in (0, 1):
+        raise ValueError('not a CDR-encoded Float64MultiArray')
+    little = raw[1] == 1
+    u32 = _U32 if little else struct.Struct('>I')
+    body = 4
+    pos = 4
+    (ndim,) = u32.unpack_from(raw, pos)
+    pos += 4
+    if ndim > _MAX_DIMS:
+        raise ValueError(f'{ndim} layout dimensions')
+    tag = None
+    for i in range(ndim):
+        if pos + 4 > size:
+            raise ValueError('truncated layout')
+        (length,) = u32.unpack_from(raw, pos)
+        pos += 4
+        start = pos
+        pos += length
+        if pos > size:
+            raise ValueError('a dimension label runs past the end')
+        if i == 1 and ndim == 2 and length > len(_STEP_TAG) + 1 \
+                and raw.startswith(_STEP_TAG, start):
+            digits = raw[start + len(_STEP_TAG):pos - 1]
+            if digits.isdigit() and raw[pos - 1] == 0:
+                tag = int(digits)
+        pos += -(pos - body) % 4 + 8        # align, size, stride
+    pos += 4                                # data_offset
+    if pos + 4 > size:
+        raise ValueError('truncated layout')
+    (n,) = u32.unpack_from(raw, pos)
+    pos += 4
+    if n:
+        pos += -(pos - body) % 8
+    if pos + 8 * n > size:
+        raise ValueError(f'{n} values announced, {max(size - pos, 0) // 8} present')
+    values = np.frombuffer(raw, dtype='<f8' if little else '>f8', count=n, offset=pos)
+    if not little:
+        values = values.astype(np.float64)
+    return values, tag

@@ -1,0 +1,140 @@
+"""The hand-written CDR of the hot-path messages against rclpy's own (de)serialization,
+and the small OS / tag helpers of rosutil."""
+import os
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, Int32
+
+from aeroservo_sim.nodes import cdr
+from aeroservo_sim.nodes.rosutil import (apply_scheduling, make_array, parse_cpus,
+                                         set_step_tag, sim_time_msg, step_tag)
+
+labels = st.lists(st.text(st.characters(blacklist_characters=',\x00',
+                                        blacklist_categories=('Cs',)), min_size=1,
+                          max_size=6), min_size=0, max_size=9)
+floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
+
+
+def _message(names, data, tag):
+    """Random values for the channels, as rosutil.make_array builds the message."""
+    values = data.draw(st.lists(floats, min_size=len(names), max_size=len(names)))
+    msg = make_array(np.array(values, float), names or None, tagged=tag is not None)
+    if tag is not None:
+        set_step_tag(msg, tag)
+    return values, msg
+
+
+tags = st.one_of(st.none(), st.integers(0, 2**63))
+
+
+@settings(max_examples=300, deadline=None)
+@given(labels, st.data(), tags)
+def test_encoder_writes_what_rclpy_reads(names, data, tag):
+    values, msg = _message(names, data, tag)
+    raw = cdr.ArrayEncoder(msg.layout.dim[0].label, len(values)).encode(values, tag)
+    back = deserialize_message(raw, Float64MultiArray)
+    assert len(raw) == len(serialize_message(msg))      # (rclpy's padding bytes are random)
+    assert back.layout == msg.layout
+    np.testing.assert_array_equal(np.array(back.data), np.array(values, float))
+
+
+@settings(max_examples=300, deadline=None)
+@given(labels, st.data(), tags)
+def test_decoder_reads_what_rclpy_writes(names, data, tag):
+    values, msg = _message(names, data, tag)
+    got, got_tag = cdr.decode_array(serialize_message(msg))
+    np.testing.assert_array_equal(got, np.array(values, float))
+    assert got_tag == tag == step_tag(msg)
+
+
+def test_decoder_tags_only_the_step_convention():
+    for dims, expected in (([], None), (['a'], None), (['a', 'step=12'], 12),
+                           (['a', 'step='], None), (['a', 'step=1x'], None),
+                           (['a', 'stop=3'], None), (['a', 'step=3', 'c'], None)):
+        msg = Float64MultiArray(data=[1.0])
+        msg.layout.dim = [make_array([0.0], None).layout.dim[0] for _ in dims]
+        for d, label in zip(msg.layout.dim, dims):
+            d.label = label
+        assert cdr.decode_array(serialize_message(msg))[1] == expected, dims
+        assert step_tag(msg) == expected, dims
+
+
+def test_decoder_reads_big_endian():
+    # the same message as another machine might send it: encapsulation 00 00, big endian
+    label = b'a,b\x00'
+    body = (struct.pack('>I', 1) + struct.pack('>I', len(label)) + label
+            + struct.pack('>II', 2, 2) + struct.pack('>I', 0) + struct.pack('>I', 2))
+    body += b'\x00' * (-len(body) % 8) + struct.pack('>2d', 1.5, -2.25)
+    values, tag = cdr.decode_array(b'\x00\x00\x00\x00' + body)
+    assert values.tolist() == [1.5, -2.25] and tag is None
+
+
+@settings(max_examples=500, deadline=None)
+@given(st.binary(max_size=120))
+def test_decoder_never_fails_other_than_value_error(raw):
+    try:
+        values, tag = cdr.decode_array(raw)
+    except ValueError:
+        return
+    assert values.dtype == np.float64 and (tag is None or tag >= 0)
+
+
+def test_truncated_and_overlong_messages_are_refused():
+    raw = serialize_message(make_array([1.0, 2.0, 3.0], ['a', 'b', 'c'], tagged=True))
+    for cut in range(len(raw)):
+        with pytest.raises(ValueError):
+            cdr.decode_array(raw[:cut])
+    bogus = bytearray(raw)
+    bogus[4:8] = struct.pack('<I', 10**6)            # a million dimensions announced
+    with pytest.raises(ValueError):
+        cdr.decode_array(bytes(bogus))
+
+
+@pytest.mark.parametrize('t', [0.0, 0.001, 12.345, 1e5 + 1e-9, 2e9])
+def test_clock_and_int32_bytes(t):
+    assert cdr.encode_clock(t) == serialize_message(Clock(clock=sim_time_msg(t)))
+    for r in (0, 1, -5, 2**31 - 1):
+        assert cdr.encode_int32(r) == serialize_message(Int32(data=r))
+    for bad in (float('nan'), -1.0, 2.0**31):
+        with pytest.raises(ValueError):
+            cdr.encode_clock(bad)
+
+
+@pytest.mark.parametrize('text, cpus', [('', set()), (' ', set()), ('0', {0}),
+                                        ('0,1', {0, 1}), ('0-3,6', {0, 1, 2, 3, 6}),
+                                        ('2, 1', {1, 2})])
+def test_parse_cpus(text, cpus):
+    assert parse_cpus(text) == cpus
+
+
+@pytest.mark.parametrize('text', ['a', '1-', '-1', '3-1', '1.5', '0;1'])
+def test_parse_cpus_refuses(text):
+    with pytest.raises(ValueError):
+        parse_cpus(text)
+
+
+def test_apply_scheduling_pins_every_thread_and_refuses_unavailable_cpus():
+    import threading
+    allowed = os.sched_getaffinity(0)
+    one = {max(allowed)}
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait, daemon=True)
+    worker.start()                           # a thread that exists before the call
+    try:
+        assert apply_scheduling(one, 0) == []
+        assert os.sched_getaffinity(0) == one
+        assert os.sched_getaffinity(worker.native_id) == one
+        with pytest.raises(ValueError, match='not available'):
+            apply_scheduling({max(allowed) + 1000})
+        with pytest.raises(ValueError):
+            apply_scheduling((), 100)
+    finally:
+        apply_scheduling(allowed, 0)
+        stop.set()
+    assert os.sched_getaffinity(0) == allowed
