@@ -187,7 +187,7 @@ def _realtime_stats(start, end, dt):
 
 # ---------------------------------------------------------------------------------------------
 def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=None,
-                     priority=0, cpus=''):
+                     priority=0, cpus='', timing='thread'):
     """The plant node alone in realtime mode; see the module docstring.
 
     ``priority`` is the plant's ``realtime_priority`` (SCHED_FIFO; 0: normal scheduling).
@@ -201,7 +201,7 @@ def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=
     with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
         plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
             'realtime', dt=dt, status_period=status_period, realtime_priority=priority,
-            cpus=f'"{cpus}"')),
+            cpus=f'"{cpus}"', realtime_timing=timing)),
             _env(domain_id, env), 'rt_plant')
         try:
             _, start, end = _window(listener, duration, warmup, [plant])
@@ -209,7 +209,7 @@ def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=
             rc = plant.stop()
     out = _realtime_stats(start, end, dt)
     out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration,
-               priority=priority, cpus=cpus,
+               priority=priority, cpus=cpus, timing=timing,
                fifo_refused='SCHED_FIFO priority' in _tail_of(plant))
     return out
 

@@ -18,6 +18,7 @@ plant_node:
     lockstep_reliability: reliable # reliable | best_effort (faster; tagged resends)
     resend_timeout: 0.02           # s (wall), lockstep resend of the tagged sensors
     stale_command_timeout: 0.05    # s (wall), realtime
+    realtime_timing: thread        # thread (sleeps to absolute deadlines) | timer (rclpy timer)
     safe_command: [0.0]
     start_paused: false
     cpus: ""                       # taskset -c list for the process, e.g. "1"; "": unchanged

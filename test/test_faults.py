@@ -3,12 +3,14 @@ import json
 import signal
 import time
 
+import pytest
 from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import SetBool, Trigger
 
 from aeroservo_sim.nodes import qos
 from aeroservo_sim.nodes.rosutil import make_array
 from ros_harness import Probe, ros_domain, wait_for  # noqa: F401
-from test_nodes import controller, plant
+from test_nodes import _paused_at, controller, plant
 
 
 def last(status):
@@ -54,19 +56,37 @@ def test_lockstep_stall_with_stop_policy_stops_with_a_diagnostic(ros_domain, tmp
         assert 'stopping (timeout_policy stop)' in p.logs()
 
 
-def test_realtime_stale_command_replaced_by_safe_command(ros_domain, tmp_path):
+@pytest.mark.parametrize('timing', ['thread', 'timer'])
+def test_realtime_stale_command_replaced_by_safe_command(ros_domain, tmp_path, timing):
     with Probe(ros_domain) as probe:
         status = probe.subscribe(String, 'plant_status', qos.STATUS)
         cmd = probe.publisher(Float64MultiArray, 'actuator_command', qos.COMMAND)
         with plant(ros_domain, tmp_path, mode='realtime', stale_command_timeout=0.05,
-                   safe_command='[0.0]', status_period=0.1) as p:
+                   safe_command='[0.0]', status_period=0.1, realtime_timing=timing) as p:
             assert wait_for(lambda: cmd.get_subscription_count() > 0, 20.0), p.logs()
             for _ in range(3):                    # a few commands, then the sender goes quiet
                 cmd.publish(make_array([0.05], ['flap_moment']))
                 time.sleep(0.01)
             assert wait_for(lambda: last(status).get('stale', 0) >= 1, 10.0), p.logs()
+            # pause and reset from the executor while the realtime clock runs: stepping
+            # stops at once and restarts from step 0
+            r = probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=True))
+            assert r.success
+            paused_at = _paused_at(r.message)
+            time.sleep(0.3)
+            assert wait_for(lambda: last(status)['state'] == 'paused', 5.0)
+            assert last(status)['steps'] == paused_at
+            assert probe.call(Trigger, '/plant_node/reset').success
+            assert last_steps_after(status, 0.3) == 0
+            probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
+            assert wait_for(lambda: last(status)['steps'] > 100, 10.0)
             assert p.alive
         assert 'using safe_command' in p.logs()
+
+
+def last_steps_after(status, seconds):
+    time.sleep(seconds)
+    return last(status)['steps']
 
 
 def test_divergence_publishes_diverged_and_stops(ros_domain, tmp_path):

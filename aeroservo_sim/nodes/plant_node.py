@@ -3,8 +3,10 @@
 Modes (parameter ``mode``, fixed at start):
 
 ``realtime``
-    A wall-clock timer at 1/dt. The latest actuator command is held; overruns and period
-    jitter are measured and reported in the status.
+    Steps at 1/dt of wall-clock time, in a dedicated thread that sleeps to absolute deadlines
+    (``realtime_timing: thread``, the default) or from an rclpy timer (``timer``). The latest
+    actuator command is held; overruns and period jitter are measured and reported in the
+    status. The thread inherits the node's ``cpus`` and ``realtime_priority``.
 ``lockstep``
     Each step waits for the controller's command for that step: the plant publishes the
     sensors of step k, the controller answers, the plant steps. Deterministic, as fast as the
@@ -16,6 +18,8 @@ See the README for topics, parameters and services.
 """
 import json
 import os
+import sys
+import threading
 import time
 
 import numpy as np
@@ -108,6 +112,10 @@ class PlantNode(Node):
         p['safe_command'] = declare(self, 'safe_command', [0.0],
                                     'command used when commands are stale (one per input)')
         p['start_paused'] = declare(self, 'start_paused', False, 'wait for pause(false)')
+        p['realtime_timing'] = declare(
+            self, 'realtime_timing', 'thread',
+            'realtime: thread (a stepping thread sleeping to absolute deadlines) | timer (an '
+            'rclpy timer)', read_only=True)
         for topic, default in (('sensors_topic', 'sensors'),
                                ('parameters_topic', 'nonlinear_parameters'),
                                ('region_topic', 'region'), ('state_topic', 'state'),
@@ -120,6 +128,9 @@ class PlantNode(Node):
             raise InputError(f'must be one of {MODES}, got {p["mode"]!r}', 'plant_node', 'mode')
         if p['timeout_policy'] not in ('hold', 'stop'):
             raise InputError("must be 'hold' or 'stop'", 'plant_node', 'timeout_policy')
+        if p['realtime_timing'] not in ('thread', 'timer'):
+            raise InputError(f"must be 'thread' or 'timer', got {p['realtime_timing']!r}",
+                             'plant_node', 'realtime_timing')
         if p['lockstep_reliability'] not in qos.RELIABILITIES:
             raise InputError(f'must be one of {qos.RELIABILITIES}, got '
                              f'{p["lockstep_reliability"]!r}', 'plant_node',
@@ -209,8 +220,16 @@ class PlantNode(Node):
         # reliable QoS delivers every message once matched: resend only at start-up there
         self._resend = p['lockstep_reliability'] == 'best_effort'
         self._started = mode != 'lockstep'
-        if mode == 'realtime':
+        # the realtime thread steps while the executor serves commands, services and
+        # parameters: everything that reads or changes the simulator holds this lock
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._stepper = None
+        if mode == 'realtime' and p['realtime_timing'] == 'timer':
             self.create_timer(p['dt'], self._on_tick)
+        elif mode == 'realtime':
+            self._stepper = threading.Thread(target=self._realtime_loop, daemon=True,
+                                             name='plant_realtime')
         elif mode == 'freerun':
             self.create_timer(1e-4, self._on_freerun)
         else:
@@ -220,6 +239,19 @@ class PlantNode(Node):
                 self._lockstep_watchdog)
         self.get_logger().info(f'{self.model.name} at {self.sim.speed} m/s, dt = {p["dt"]} s, '
                                f'{mode} mode, {len(self.model.regions)} regions')
+        if self._stepper is not None:
+            # a callback of the executor thread holding the GIL delays the stepper by at most
+            # this long (the default is 5 ms, five periods)
+            sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
+            self._stepper.start()
+
+    def destroy_node(self):
+        stepper = getattr(self, '_stepper', None)     # (also after a failed __init__)
+        if stepper is not None:
+            self._stop.set()
+            if stepper.is_alive() and stepper is not threading.current_thread():
+                stepper.join(2.0)
+        super().destroy_node()
 
     # -- publishing ---------------------------------------------------------------------------
     def _publish_info(self):
@@ -284,7 +316,9 @@ class PlantNode(Node):
     @ends_quietly
     def _publish_status(self):
         try:
-            self.pub_status.publish(String(data=json.dumps(self.status())))
+            with self._lock:
+                status = self.status()
+            self.pub_status.publish(String(data=json.dumps(status)))
         except Exception:
             if self.context.ok():      # see _publish_outputs: only a shutdown is forgiven
                 raise
@@ -317,8 +351,34 @@ class PlantNode(Node):
             self.context.try_shutdown()     # ends the spin: the process exits with status 0
 
     @ends_quietly
-    def _on_tick(self):
-        now = time.perf_counter()
+    def _on_tick(self):       # (no argument: rclpy would pass a TimerInfo)
+        with self._lock:
+            self._tick(time.perf_counter())
+
+    def _realtime_loop(self):
+        """The realtime stepping thread: sleep to the next absolute deadline, tick, repeat.
+
+        A tick that comes more than a period late skips the periods it missed (as rcl timers
+        do); they are counted by the jitter statistics.
+        """
+        period = self.params['dt']
+        deadline = time.perf_counter() + period
+        try:
+            while not self._stop.is_set() and self.context.ok():
+                delay = deadline - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                now = time.perf_counter()
+                deadline += period * (1 + max(0, int((now - deadline) // period)))
+                with self._lock:
+                    self._tick(now)
+        except Exception as exc:  # a dead stepping thread must not leave a silent node
+            if self.context.ok():
+                self.get_logger().error(f'realtime stepping stopped: {exc!r}')
+                self.exit_code = 1
+                self.context.try_shutdown()
+
+    def _tick(self, now):
         missed = self._jitter.tick(now)
         if missed > 0:
             self.counters['missed'] += missed
@@ -463,6 +523,10 @@ class PlantNode(Node):
         self.gust = g
 
     def _on_set_parameters(self, params):
+        with self._lock:
+            return self._set_parameters(params)
+
+    def _set_parameters(self, params):
         for prm in params:
             if prm.name == 'speed':
                 try:
@@ -475,6 +539,10 @@ class PlantNode(Node):
         return SetParametersResult(successful=True)
 
     def _srv_reset(self, request, response):
+        with self._lock:
+            return self._reset(response)
+
+    def _reset(self, response):
         self.sim.reset()
         self.command = np.zeros(self.nc)
         self.finished = False
@@ -485,6 +553,10 @@ class PlantNode(Node):
         return response
 
     def _srv_pause(self, request, response):
+        with self._lock:
+            return self._pause(request, response)
+
+    def _pause(self, request, response):
         was = self.paused
         self.paused = bool(request.data)
         response.success = True
@@ -495,6 +567,10 @@ class PlantNode(Node):
         return response
 
     def _srv_step(self, request, response):
+        with self._lock:
+            return self._single_step(response)
+
+    def _single_step(self, response):
         if not self.paused:
             response.success = False
             response.message = 'pause first: single steps are taken while paused'

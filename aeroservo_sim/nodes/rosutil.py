@@ -584,6 +584,15 @@ def _spin_nodes(nodes, executor):
         if context.ok():
             raise
     finally:
+        # Detach the nodes first: the EventsExecutor then clears the callbacks it set on
+        # their DDS entities while those still exist. Destroying entities whose callbacks are
+        # still armed races with late DDS events (a peer that died a moment ago) and can
+        # crash (ros2/rclpy#1644; seen once as a SIGSEGV in a recorder's destroy_node).
+        for node in nodes:
+            try:
+                executor.remove_node(node)
+            except Exception:  # noqa: BLE001 - already gone, or the context is down
+                pass
         executor.shutdown()
 
 
