@@ -9,7 +9,7 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
-from launch.substitutions import LaunchConfiguration
+from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 
@@ -35,8 +35,11 @@ def generate_launch_description():
                               description="'zero', a controller YAML file or 'module:Class'"),
         DeclareLaunchArgument('duration', default_value='0.0',
                               description='sim seconds before the plant stops (0: never)'),
-        DeclareLaunchArgument('use_sim_time', default_value='true',
-                              description='disturbance node on the plant /clock'),
+        # the disturbance node follows the plant's /clock, which a realtime plant does not
+        # publish: then it runs on the wall clock
+        DeclareLaunchArgument('use_sim_time', default_value=PythonExpression(
+            ["'false' if '", mode, "' == 'realtime' else 'true'"]),
+            description='disturbance node on the plant /clock (default: unless realtime)'),
         DeclareLaunchArgument('cpus', default_value='',
                               description="CPU list for plant and controller, e.g. '1' "
                                           "(lockstep: both on one CPU is fastest)"),

@@ -2,6 +2,7 @@
 import json
 import os
 import re
+import time
 
 import numpy as np
 import pytest
@@ -252,6 +253,10 @@ def test_user_class_controller_and_disturbance_node(ros_domain, tmp_path, conner
                                        args=dist), ros_domain, tmp_path, name='dist') as d:
             assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
             assert probe.wait_for_publishers('/probe_gust', timeout=20.0), d.logs()
+            # the disturbance node follows the plant's /clock: let it match before the run
+            # (1000 lockstep steps take well under a second of wall time)
+            assert wait_for(lambda: probe.node.count_subscribers('/clock') >= 1, 20.0)
+            time.sleep(1.0)
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
         assert 'user_law:PitchDamper' in c.logs()

@@ -91,8 +91,11 @@ class DisturbanceNode(Node):
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA)
         self.create_service(Trigger, '~/fire_gust', self._srv_fire)
         self._gust_msg = make_array(np.zeros(3), ['w', 'w_dot', 'w_ddot'])
-        self._wall = self.create_timer(1.0 / p['rate'], self._on_wall)
         self._seen_clock = False
+        # on sim time the disturbances follow /clock only: before the first /clock, sim time
+        # is 0 and does not run on with the wall clock
+        self._wall = (None if self.get_parameter('use_sim_time').value
+                      else self.create_timer(1.0 / p['rate'], self._on_wall))
 
     def _on_info(self, msg):
         try:
