@@ -138,3 +138,27 @@ def test_apply_scheduling_pins_every_thread_and_refuses_unavailable_cpus():
         apply_scheduling(allowed, 0)
         stop.set()
     assert os.sched_getaffinity(0) == allowed
+
+
+def test_apply_scheduling_without_permission_pins_and_warns(monkeypatch):
+    # an unprivileged user: SCHED_FIFO is refused (EPERM); the pinning still covers every
+    # thread and the refusal comes back as a message, not an exception
+    import threading
+    allowed = os.sched_getaffinity(0)
+    one = {max(allowed)}
+
+    def refuse(*args):
+        raise PermissionError(1, 'Operation not permitted')
+
+    monkeypatch.setattr(os, 'sched_setscheduler', refuse)
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait, daemon=True)
+    worker.start()
+    try:
+        problems = apply_scheduling(one, 80)
+        assert len(problems) == 1 and 'not permitted' in problems[0]
+        assert os.sched_getaffinity(0) == one
+        assert os.sched_getaffinity(worker.native_id) == one
+    finally:
+        apply_scheduling(allowed, 0)
+        stop.set()

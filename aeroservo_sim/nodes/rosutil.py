@@ -418,30 +418,29 @@ def apply_scheduling(cpus=(), priority=0):
         if not cpus <= present:
             raise ValueError(f'CPU(s) {sorted(cpus - present)} not available; this machine '
                              f'has CPUs 0..{max(present)}')
-    problems = []
     try:
         threads = [int(t) for t in os.listdir('/proc/self/task')]
     except OSError:
         threads = [0]
-    for tid in threads:
+    for tid in threads if cpus else ():
         try:
-            if cpus:
-                os.sched_setaffinity(tid, cpus)
-            if priority:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+            os.sched_setaffinity(tid, cpus)
         except ProcessLookupError:   # a thread that ended meanwhile
             continue
         except OSError as exc:
-            if exc.errno == errno.EINVAL and cpus:     # e.g. none of them in our cpuset
+            if exc.errno == errno.EINVAL:      # e.g. none of them in our cpuset
                 raise ValueError(f'cannot run on CPU(s) {sorted(cpus)}: {exc.strerror}; '
                                  f'allowed: {sorted(os.sched_getaffinity(0))}') from None
             raise
+    for tid in threads if priority else ():
+        try:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(priority)))
+        except ProcessLookupError:
+            continue
         except PermissionError as exc:
-            problems.append(f'SCHED_FIFO priority {priority} not permitted ({exc.strerror}); '
-                            'running with normal scheduling (needs CAP_SYS_NICE or an '
-                            'rtprio limit)')
-            break
-    return problems
+            return [f'SCHED_FIFO priority {priority} not permitted ({exc.strerror}); '
+                    'running with normal scheduling (needs CAP_SYS_NICE or an rtprio limit)']
+    return []
 
 
 def declare_scheduling(node):
