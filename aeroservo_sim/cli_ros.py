@@ -66,13 +66,9 @@ def _overrides(args):
     if args.gust:
         dist['gust_amplitude'] = float(args.gust)
     if getattr(args, 'cpus', None):
-        from .nodes.rosutil import parse_cpus
+        from .nodes.rosutil import check_cpus, parse_cpus
         try:
-            cpus = parse_cpus(args.cpus)
-            present = set(range(os.cpu_count() or 1))
-            if not cpus <= present:
-                raise ValueError(f'CPU(s) {sorted(cpus - present)} not available; this '
-                                 f'machine has CPUs 0..{max(present)}')
+            check_cpus(parse_cpus(args.cpus))
         except ValueError as exc:
             raise InputError(str(exc), '--cpus') from None
         plant['cpus'] = ctrl['cpus'] = args.cpus

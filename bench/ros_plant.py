@@ -198,20 +198,26 @@ def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=
         ``rate_hz``, ``missed_fraction``, ``overruns``, ``jitter_us`` {p50, p99, max},
         ``window_s``, ``steps``, ``loadavg`` (1 min, at the end).
     """
-    with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
-        plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
-            'realtime', dt=dt, status_period=status_period, realtime_priority=priority,
-            cpus=f'"{cpus}"', realtime_timing=timing)),
-            _env(domain_id, env), 'rt_plant')
-        try:
-            _, start, end = _window(listener, duration, warmup, [plant])
-        finally:
-            rc = plant.stop()
-    out = _realtime_stats(start, end, dt)
-    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration,
-               priority=priority, cpus=cpus, timing=timing,
+    cmd = _node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
+        'realtime', dt=dt, status_period=status_period, realtime_priority=priority,
+        cpus=f'"{cpus}"', realtime_timing=timing))
+    out, plant = _realtime_run(cmd, 'rt_plant', 'plant_status', duration, dt, warmup, env)
+    out.update(priority=priority, cpus=cpus, timing=timing,
                fifo_refused='SCHED_FIFO priority' in _tail_of(plant))
     return out
+
+
+def _realtime_run(cmd, name, topic, duration, dt, warmup, env):
+    """Run one timed process on its own domain; its statistics over the window, and it."""
+    with reserve_domain() as domain_id, StatusListener(domain_id, topic) as listener:
+        proc = _Proc(cmd, _env(domain_id, env), name)
+        try:
+            _, start, end = _window(listener, duration, warmup, [proc])
+        finally:
+            rc = proc.stop()
+    out = _realtime_stats(start, end, dt)
+    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration)
+    return out, proc
 
 
 def _tail_of(proc):
@@ -225,18 +231,11 @@ def measure_bare_timer_like_plant(duration=60.0, dt=1e-3, warmup=1.0, status_per
                                   env=None, priority=0, cpus=''):
     """The realtime baseline: a bare timer process publishing the plant's messages, with the
     same scheduling (``priority``) as the plant it is compared with."""
-    with reserve_domain() as domain_id, StatusListener(domain_id, 'bare_status') as listener:
-        cmd = [sys.executable, os.path.abspath(__file__), '--bare-timer-peer',
-               '--period', repr(dt), '--status-period', repr(status_period),
-               '--priority', str(priority), '--cpus', cpus]
-        bare = _Proc(cmd, _env(domain_id, env), 'bare_timer')
-        try:
-            _, start, end = _window(listener, duration, warmup, [bare])
-        finally:
-            rc = bare.stop()
-    out = _realtime_stats(start, end, dt)
-    out.update(exit_code=rc, loadavg=os.getloadavg()[0], period_s=dt, duration_s=duration,
-               priority=priority, cpus=cpus)
+    cmd = [sys.executable, os.path.abspath(__file__), '--bare-timer-peer',
+           '--period', repr(dt), '--status-period', repr(status_period),
+           '--priority', str(priority), '--cpus', cpus]
+    out, _ = _realtime_run(cmd, 'bare_timer', 'bare_status', duration, dt, warmup, env)
+    out.update(priority=priority, cpus=cpus)
     return out
 
 
@@ -410,8 +409,9 @@ def measure_lockstep_vs_pingpong(rounds=3, duration=10.0, controllers=('gain', '
             cfg[f'lockstep_{c}_resends'] = int(sum(r[f'{name}/lockstep_{c}_resends']
                                                   for r in rows))
         out['lockstep_configs'][name] = cfg
-    head = out['lockstep_configs'].get(HEADLINE) or out['lockstep_configs'][configs[0][0]]
-    out['lockstep_config'] = HEADLINE if HEADLINE in out['lockstep_configs'] else configs[0][0]
+    name = HEADLINE if HEADLINE in out['lockstep_configs'] else configs[0][0]
+    head = out['lockstep_configs'][name]
+    out['lockstep_config'] = name
     out['lockstep_hz'] = head[f'lockstep_{controllers[0]}_hz']
     out['bare_pingpong_hz'] = head['bare_pingpong_hz']
     out['lockstep_vs_pingpong'] = head[f'lockstep_{controllers[0]}_vs_pingpong']

@@ -503,7 +503,7 @@ class PlantNode(Node):
         self.command = u
         self._answered = True
         self._last_command_wall = time.perf_counter()
-        if self.params['mode'] == 'lockstep' and self._waiting and not self.paused:
+        if self.lockstep and self._waiting and not self.paused:
             self._lockstep_step()
 
     def _on_pilot(self, msg):
@@ -548,7 +548,7 @@ class PlantNode(Node):
         self.finished = False
         response.success = True
         response.message = 'state reset to the initial condition'
-        if self.params['mode'] == 'lockstep' and not self.paused and self._started:
+        if self.lockstep and not self.paused and self._started:
             self._request()
         return response
 
@@ -562,7 +562,7 @@ class PlantNode(Node):
         response.success = True
         response.message = (f'{"paused" if self.paused else "running"} at step {self.sim.k}, '
                             f't = {self.sim.t:.6f} s')
-        if was and not self.paused and self.params['mode'] == 'lockstep' and self._started:
+        if was and not self.paused and self.lockstep and self._started:
             self._request()
         return response
 

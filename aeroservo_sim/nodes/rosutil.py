@@ -64,6 +64,7 @@ except ImportError:  # rclpy older than Jazzy
 
 __all__ = [
     'BackgroundNode', 'JitterStats', 'all_finite', 'apply_scheduling', 'array_from_msg',
+    'check_cpus',
     'declare', 'declare_scheduling', 'ends_quietly', 'labels_from_msg', 'make_array',
     'make_executor', 'parse_cpus', 'reserve_domain', 'run_node', 'set_data', 'set_step_tag',
     'sim_time_msg', 'spin', 'step_tag',
@@ -380,6 +381,14 @@ def parse_cpus(text):
     return cpus
 
 
+def check_cpus(cpus):
+    """Raise ValueError if a CPU number is not one of this machine's (0 .. cpu_count-1)."""
+    present = set(range(os.cpu_count() or 1))
+    if not set(cpus) <= present:
+        raise ValueError(f'CPU(s) {sorted(set(cpus) - present)} not available; this machine '
+                         f'has CPUs 0..{max(present)}')
+
+
 def apply_scheduling(cpus=(), priority=0):
     """Pin every thread of this process to ``cpus`` and / or make it SCHED_FIFO ``priority``.
 
@@ -413,11 +422,7 @@ def apply_scheduling(cpus=(), priority=0):
     cpus = set(cpus)
     if not 0 <= int(priority) <= 99:
         raise ValueError(f'must be 0 (normal) or 1..99 (SCHED_FIFO), got {priority}')
-    if cpus:
-        present = set(range(os.cpu_count() or 1))
-        if not cpus <= present:
-            raise ValueError(f'CPU(s) {sorted(cpus - present)} not available; this machine '
-                             f'has CPUs 0..{max(present)}')
+    check_cpus(cpus)
     try:
         threads = [int(t) for t in os.listdir('/proc/self/task')]
     except OSError:
