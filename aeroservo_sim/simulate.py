@@ -23,6 +23,9 @@ from .disturbances import PilotInput, input_history
 from .switched import SwitchedSystem
 from .statespace import static_trim
 
+#: How a Simulator steps (see :class:`Simulator`).
+BACKENDS = ('auto', 'numpy', 'compiled')
+
 __all__ = ['SimulationResult', 'Simulator', 'simulate', 'initial_state', 'one_cycle_flap']
 
 
@@ -106,12 +109,22 @@ class Simulator:
     speed : float
     switching : {'event', 'step'}
     x0 : ndarray, optional
+    backend : {'auto', 'numpy', 'compiled'}
+        How :meth:`step` computes: ``numpy`` is the reference (``SwitchedSystem``);
+        ``compiled`` is the numba kernel of :mod:`aeroservo_sim.kernels` (``scheme: switch``
+        only), exactly the states of ``kernels.run`` and the numpy path's to round-off with
+        the same regions (about 3 us per step instead of 11 on the Conner airfoil); ``auto``
+        is ``compiled`` where it applies and numba is importable, else ``numpy``.
     """
 
-    def __init__(self, database, speed, switching='event', x0=None):
+    def __init__(self, database, speed, switching='event', x0=None, backend='auto'):
+        if backend not in BACKENDS:
+            raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
         self.database = database
         self.model = database.model
         self.switching = switching
+        self.backend = backend
+        self._events_before = 0
         self.set_speed(speed)
         self.x0 = np.zeros(self.sub.n_states) if x0 is None else np.asarray(x0, float).copy()
         self.reset()
@@ -125,8 +138,17 @@ class Simulator:
 
     def _use(self, sub):
         """Bind the sub-systems, pre-indexed per region for the hot path of :meth:`step`."""
+        if hasattr(self, 'engine'):              # keep counting the crossings across a switch
+            self._events_before = self.events
         self.sub = sub
         self.engine = SwitchedSystem(sub, self.switching)
+        self._stepper = None
+        if self.backend != 'numpy' and sub.scheme == 'switch':
+            from . import kernels
+            if kernels.HAVE_NUMBA or self.backend == 'compiled':
+                self._stepper = kernels.Stepper(sub, self.switching, self.model.limits)
+        elif self.backend == 'compiled':
+            raise ValueError("backend 'compiled' steps 'switch' models only")
         self.n_control = len(self.model.inputs)
         self._n = self.model.n
         self._limits = self.model.limits
@@ -169,6 +191,12 @@ class Simulator:
     def t(self):
         return self.k * self.sub.dt
 
+    @property
+    def events(self):
+        """Region boundary crossings located inside steps so far."""
+        stepper = self._stepper.events if self._stepper is not None else 0
+        return self._events_before + self.engine.events + stepper
+
     def outputs(self, u):
         """Sensor outputs y for the current state with inputs u."""
         r = self.region
@@ -183,6 +211,14 @@ class Simulator:
         if self.status != 'ok':
             return self.status
         r = self.region
+        if self._stepper is not None:
+            x1, r1 = self._stepper.step(self.x, u, r)
+            if x1 is None:
+                self.status = 'diverged'
+                return self.status
+            self.x, self.region = x1, r1
+            self.k += 1
+            return self.status
         if self._plain:
             x1 = self._Ad[r] @ self.x + self._Bd[r] @ u + self._cd[r]
             r1 = self._region((self.sub.Cv @ x1).tolist()) if self._shape else 0
@@ -228,19 +264,22 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         throughout the run; the run starts from its static aeroelastic trim solution.
 
     backend : {'auto', 'numpy', 'compiled'}
-        ``numpy``: the :class:`Simulator` loop that the ROS plant node runs (a lockstep ROS
-        run reproduces it bit for bit). ``compiled``: the numba kernel of
-        :mod:`aeroservo_sim.kernels` (no controller; equal to the numpy loop to round-off,
-        about 1e-13 relative, and some 50 times faster). ``auto``: compiled when there is no
-        controller and numba is available, else numpy.
+        ``numpy``: the reference arithmetic, the :class:`Simulator` loop with
+        ``SwitchedSystem`` steps. ``compiled``: the numba kernel of
+        :mod:`aeroservo_sim.kernels`, a whole run in one call without a controller, one call
+        per step with one (equal to the numpy loop to round-off, about 1e-13 relative, with
+        the same regions). ``auto``: compiled where numba is available and the scheme is
+        ``switch``, else numpy. The ROS plant node steps a :class:`Simulator` with the same
+        choice (its ``backend`` parameter), so a lockstep ROS run reproduces the offline run
+        of the same backend bit for bit.
 
     Returns
     -------
     SimulationResult
         Truncated at divergence, with ``status = 'diverged'`` (no overflow, no NaN).
     """
-    if backend not in ('auto', 'numpy', 'compiled'):
-        raise ValueError(f"backend must be 'auto', 'numpy' or 'compiled', got {backend!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f'backend must be one of {BACKENDS}, got {backend!r}')
     if controller is None and backend != 'numpy' and trim_force is None:
         from . import kernels
         if backend == 'compiled' or (kernels.HAVE_NUMBA and model.scheme == 'switch'):
@@ -251,7 +290,7 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     db = database if database is not None else RuntimeDatabase(model, dt, speeds=[speed])
     if abs(db.dt - dt) > 1e-15:
         raise ValueError(f'the database was built for dt = {db.dt}, not {dt}')
-    sim = Simulator(db, speed, switching)
+    sim = Simulator(db, speed, switching, backend=backend)
     if trim_force is not None:
         sim.apply_static_load(trim_force)        # the load acts during the run as well
     states = sim.sub.states
@@ -294,4 +333,4 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         coordinates=model.coordinate_names, speed=float(speed), dt=float(dt),
         switching=switching, status=sim.status,
         diverged_at=(float(t[last]) if sim.status == 'diverged' else None),
-        events=sim.engine.events)
+        events=sim.events)

@@ -11,9 +11,11 @@
     per second, per executor and reliability.
 
 Definitions (timer): ``interval_i = t_i - t_{i-1}`` of successive callbacks; jitter is
-``|interval_i - period|`` (p50 / p99 / max, us); ``missed = sum(max(0, round(interval_i /
-period) - 1)) / expected`` with ``expected = round((t_last - t_first) / period)`` (periods
-that had no callback); ``late`` is the fraction of intervals > 1.5 periods.
+``|interval_i - period|`` (p50 / p99 / max, us); ``missed = (expected - intervals) /
+expected`` with ``expected = round((t_last - t_first) / period)``: the periods that had no
+callback (rcl timers keep to absolute deadlines and skip the periods they overran, so a
+callback 0.6 periods late is followed by one on time and no period goes without); ``late``
+is the fraction of intervals > 1.5 periods.
 
 Usage::
 
@@ -100,7 +102,7 @@ def timer_stats(stamps_s, period):
     stamps = np.asarray(stamps_s, dtype=float)
     intervals = np.diff(stamps)
     expected = max(1, round((stamps[-1] - stamps[0]) / period))
-    missed = np.maximum(0, np.round(intervals / period) - 1).sum()
+    missed = max(0, expected - intervals.size)     # periods without a callback
     return {
         'jitter_us': _percentiles_us(np.abs(intervals - period)),
         'missed_fraction': float(missed / expected),

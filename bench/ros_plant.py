@@ -4,13 +4,15 @@
     ``plant_node`` with ``mode:=realtime`` (1 kHz) as a separate process; the figures come
     from its ``plant_status`` JSON: achieved rate (steps per wall second between two status
     messages), missed periods (``missed`` counter over the same window, divided by the
-    periods that elapsed), period jitter p50 / p99 / max (the plant's own statistics, over
-    every period since its timer started).
+    periods that elapsed: periods in which no step ran, see ``rosutil.JitterStats``), late
+    periods (``overruns``: intervals longer than 1.5 periods, the same way), period jitter
+    p50 / p99 / max (the plant's own statistics, over every period since its timer started).
 ``bare_timer``
     The baseline for ``realtime``: a separate process with a bare rclpy timer at the same
-    period, publishing the same messages as the plant (sensors, nonlinear parameters: same
-    Float64MultiArray sizes; region: Int32; same QoS), with the same executor, measured the
-    same way (it publishes the same status fields).
+    period, publishing the same messages as the plant (sensors every period; nonlinear
+    parameters and region while they have subscribers, as the plant; same Float64MultiArray
+    sizes, same QoS), with the same executor, measured the same way (it publishes the same
+    status fields).
 ``lockstep``
     ``plant_node`` and ``controller_node`` with ``mode:=lockstep`` as two processes; steps
     per second from the plant status over a window after a warm-up.
@@ -180,6 +182,7 @@ def _realtime_stats(start, end, dt):
     return {'rate_hz': (s1['steps'] - s0['steps']) / wall,
             'missed_fraction': (s1['missed'] - s0['missed']) / (wall / dt),
             'overruns': s1['overruns'] - s0['overruns'],
+            'late_fraction': (s1['overruns'] - s0['overruns']) / (wall / dt),
             'jitter_us': {'p50': s1['jitter_p50_us'], 'p99': s1['jitter_p99_us'],
                           'max': s1['jitter_max_us']},
             'window_s': wall, 'steps': s1['steps'] - s0['steps']}
@@ -195,7 +198,8 @@ def measure_realtime(duration=60.0, dt=1e-3, warmup=1.0, status_period=0.5, env=
     Returns
     -------
     dict
-        ``rate_hz``, ``missed_fraction``, ``overruns``, ``jitter_us`` {p50, p99, max},
+        ``rate_hz``, ``missed_fraction`` (periods without a step), ``late_fraction`` (intervals
+        longer than 1.5 periods, ``overruns`` of them), ``jitter_us`` {p50, p99, max},
         ``window_s``, ``steps``, ``loadavg`` (1 min, at the end).
     """
     cmd = _node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
@@ -242,7 +246,8 @@ def measure_bare_timer_like_plant(duration=60.0, dt=1e-3, warmup=1.0, status_per
 def run_bare_timer_peer(period, status_period, priority=0, cpus=''):
     """The bare timer process (runs until SIGINT): the plant's publications, nothing else.
 
-    Jitter statistics are kept exactly as the plant node keeps them (1 us histogram).
+    Jitter statistics are kept exactly as the plant node keeps them (1 us histogram), and
+    like the plant it writes the parameters and region only while they have a subscriber.
     """
     from aeroservo_sim.nodes.rosutil import (JitterStats, apply_scheduling, make_array,
                                              set_data, spin)
@@ -268,10 +273,12 @@ def run_bare_timer_peer(period, status_period, priority=0, cpus=''):
             y[0] = st['steps']
             set_data(msgs[0], y)
             pubs[0].publish(msgs[0])
-            set_data(msgs[1], y[:N_PARAMS])
-            pubs[1].publish(msgs[1])
-            region.data = st['steps'] % 3
-            pub_region.publish(region)
+            if pubs[1].handle.get_subscription_count():
+                set_data(msgs[1], y[:N_PARAMS])
+                pubs[1].publish(msgs[1])
+            if pub_region.handle.get_subscription_count():
+                region.data = st['steps'] % 3
+                pub_region.publish(region)
             st['steps'] += 1
 
         def status():
@@ -422,7 +429,7 @@ def measure_lockstep_vs_pingpong(rounds=3, duration=10.0, controllers=('gain', '
 #: Realtime configurations: (name, cpus, realtime_priority); PIN = the last CPU.
 REALTIME_CONFIGS = (('default', '', 0), ('pinned_fifo', 'PIN', 80))
 REALTIME_HEADLINE = 'pinned_fifo'
-_RT_KEYS = ('rate_hz', 'missed_fraction', 'overruns')
+_RT_KEYS = ('rate_hz', 'missed_fraction', 'late_fraction', 'overruns')
 
 
 def measure_realtime_vs_bare(duration=60.0, rounds=1, configs=REALTIME_CONFIGS, log=print):

@@ -104,7 +104,8 @@ def table(res):
             lines.append(f'realtime round {i} {row["config"]} {who:5s}: rate {r["rate_hz"]:.1f} '
                          f'Hz, jitter p50 {r["jitter_us"]["p50"]:.1f} / p99 '
                          f'{r["jitter_us"]["p99"]:.1f} / max {r["jitter_us"]["max"]:.0f} us, '
-                         f'missed {100 * r["missed_fraction"]:.2f} %, load {r["loadavg"]:.2f}')
+                         f'missed {100 * r["missed_fraction"]:.2f} %, late (> 1.5 periods) '
+                         f'{100 * r["late_fraction"]:.2f} %, load {r["loadavg"]:.2f}')
     return '\n'.join(lines)
 
 

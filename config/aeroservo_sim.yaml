@@ -9,6 +9,7 @@ plant_node:
     speed: 17.447                  # m/s, changeable at run time
     mode: lockstep                 # realtime | lockstep | freerun
     switching: event               # event | step
+    backend: auto                  # auto | numpy | compiled (numba step, ~3x faster)
     initial: ["alpha=0.01"]        # NAME=VALUE, m and rad
     duration: 0.0                  # s of sim time, 0: until stopped
     publish_state: false

@@ -9,7 +9,7 @@ import pytest
 from aeroservo_sim import kernels
 from aeroservo_sim.database import RuntimeDatabase, SubSystems
 from aeroservo_sim.discretize import zoh
-from aeroservo_sim.simulate import one_cycle_flap, simulate
+from aeroservo_sim.simulate import Simulator, one_cycle_flap, simulate
 from aeroservo_sim.switched import SwitchedSystem
 
 from conftest import ROOT
@@ -96,6 +96,67 @@ def test_simulate_compiled_is_simulate(conner, db, flap):
     np.testing.assert_array_equal(res.region, ref.region)
     assert _rel(res.x, ref.x) <= REL_TOL and _rel(res.y, ref.y) <= REL_TOL
     assert (res.status, res.events, res.steps) == (ref.status, ref.events, ref.steps)
+
+
+def _stepped(sim, U):
+    """States, regions and crossings of a Simulator stepped over the rows of U."""
+    X, R = [sim.x], [sim.region]
+    for u in U:
+        if sim.step(u) != 'ok':
+            break
+        X.append(sim.x)
+        R.append(sim.region)
+    return np.array(X), np.array(R), sim.events
+
+
+@needs_numba
+def test_compiled_simulator_steps_are_the_kernel_run(conner, db, flap):
+    """One compiled step at a time (the ROS plant, a closed loop) is exactly a kernel run,
+    and the numpy Simulator's run to round-off with the same regions and crossings."""
+    U = kernels.input_rows(conner, flap, db.get(17.447), 10000, DT)
+    ref = reference(conner, db, flap, 17.447, 'event')
+    X, R, ev = _stepped(Simulator(db, 17.447, backend='compiled', x0=ref.x[0]), U)
+    Xk, Rk, status, last, events = kernels.run(db.get(17.447), ref.x[0], U, 'event',
+                                               conner.limits)
+    np.testing.assert_array_equal(X, Xk)
+    np.testing.assert_array_equal(R, Rk)
+    assert ev == events > 50
+    Xn, Rn, ev_n = _stepped(Simulator(db, 17.447, backend='numpy', x0=ref.x[0]), U)
+    np.testing.assert_array_equal(R, Rn)
+    assert ev == ev_n
+    assert 0 < _rel(X, Xn) <= REL_TOL               # different arithmetic, same trajectory
+
+
+@needs_numba
+def test_compiled_simulator_across_a_speed_change_and_divergence(conner, db, flap):
+    U = kernels.input_rows(conner, flap, db.get(17.447), 30000, DT)
+    x0 = reference(conner, db, flap, 17.447, 'event').x[0]
+    runs = {}
+    for backend in ('compiled', 'numpy'):
+        sim = Simulator(db, 17.447, backend=backend, x0=x0)
+        X1, R1, before = _stepped(sim, U[:2000])
+        sim.set_speed(25.0)                          # above the flutter speed: diverges
+        X2, R2, events = _stepped(sim, U[2000:])
+        assert events > before > 0       # the crossings are counted across the change
+        runs[backend] = (X1, R1, X2, R2, events, sim.status, sim.k)
+    (X1, R1, X2, R2, ev, status, k), (X1n, R1n, X2n, R2n, evn, status_n, kn) = \
+        runs['compiled'], runs['numpy']
+    np.testing.assert_array_equal(R1, R1n)
+    np.testing.assert_array_equal(R2, R2n)
+    assert _rel(X1, X1n) <= REL_TOL
+    assert (status, k, ev) == (status_n, kn, evn) and status == 'diverged'
+    assert _rel(X2, X2n) <= 1e-8
+
+
+def test_simulator_backend_arguments(db):
+    with pytest.raises(ValueError, match='backend'):
+        Simulator(db, 17.447, backend='gpu')
+    with pytest.raises(ValueError, match='switch'):
+        kernels.Stepper(_synthetic(breakpoints=([-0.02, 0.0, 0.03],), scheme='interpolate'))
+    if kernels.HAVE_NUMBA:
+        step = kernels.Stepper(db.get(17.447))
+        with pytest.raises(ValueError, match='u has shape'):
+            step.step(np.zeros(22), np.zeros(3), 1)
 
 
 @pytest.mark.parametrize('speed', [17.447, 25.0])

@@ -175,6 +175,14 @@ def test_bad_cpus_parameter_exits_2(ros_domain, tmp_path, cpus, message):
     assert 'Traceback' not in p.stderr()
 
 
+def test_bad_backend_parameter_exits_2(ros_domain, tmp_path):
+    with plant(ros_domain, tmp_path, mode='lockstep', backend='gpu') as p:
+        assert wait_for(lambda: not p.alive, 30.0)
+    assert p.returncode == 2
+    assert 'backend' in p.stderr() and 'gpu' in p.stderr()
+    assert 'Traceback' not in p.stderr()
+
+
 def _run_cli(tmp_path, *args, timeout=180):
     import subprocess
     import sys

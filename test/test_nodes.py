@@ -7,7 +7,8 @@ import time
 import numpy as np
 import pytest
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Float64MultiArray, String
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import SetBool, Trigger
 
 from aeroservo_sim.controllers import GainController
@@ -135,7 +136,9 @@ def test_airspeed_change_at_run_time(ros_domain, tmp_path, conner):
 def test_reset_pause_and_single_step(ros_domain, tmp_path, conner):
     with Probe(ros_domain) as probe:
         states = probe.subscribe(Float64MultiArray, 'state', DEEP)
-        with plant(ros_domain, tmp_path, mode='freerun', start_paused='true') as p:
+        # backend numpy: the reference arithmetic over ROS too (the other tests run 'auto')
+        with plant(ros_domain, tmp_path, mode='freerun', start_paused='true',
+                   backend='numpy') as p:
             assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
             for _ in range(3):
                 r = probe.call(Trigger, '/plant_node/step')
@@ -161,6 +164,21 @@ def test_reset_pause_and_single_step(ros_domain, tmp_path, conner):
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             r = probe.call(Trigger, '/plant_node/step')
             assert not r.success and 'pause' in r.message
+
+
+def test_a_subscriber_that_joins_a_running_plant_gets_every_per_step_topic(ros_domain,
+                                                                          tmp_path):
+    # the plant writes parameters, region and /clock only while they have readers
+    with Probe(ros_domain) as probe:
+        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+        with plant(ros_domain, tmp_path, mode='freerun') as p:
+            assert wait_for(lambda: len(states) > 200, 30.0), p.logs()
+            params = probe.subscribe(Float64MultiArray, 'nonlinear_parameters', DEEP)
+            region = probe.subscribe(Int32, 'region', DEEP)
+            clock = probe.subscribe(Clock, '/clock', qos.CLOCK)
+            assert wait_for(lambda: min(len(params), len(region), len(clock)) > 100, 20.0), \
+                (len(params), len(region), len(clock), p.logs())
+            assert np.isfinite(params[-1].data[0]) and region[-1].data in (0, 1, 2)
 
 
 def test_bad_commands_are_rejected_and_counted(ros_domain, tmp_path):

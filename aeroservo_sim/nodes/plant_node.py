@@ -33,7 +33,7 @@ from std_srvs.srv import SetBool, Trigger
 from ..database import RuntimeDatabase
 from ..errors import InputError
 from ..model import load_model
-from ..simulate import Simulator, initial_state
+from ..simulate import BACKENDS, Simulator, initial_state
 from . import qos
 from .cdr import ArrayEncoder, decode_array, encode_clock, encode_int32
 from .rosutil import (JitterStats, all_finite, array_from_msg, declare, declare_scheduling,
@@ -80,6 +80,9 @@ class PlantNode(Node):
                             read_only=True)
         p['switching'] = declare(self, 'switching', 'event', 'region switching: event | step',
                                  read_only=True)
+        p['backend'] = declare(self, 'backend', 'auto',
+                               'stepping arithmetic: auto | numpy | compiled (numba; auto: '
+                               'compiled where available)', read_only=True)
         p['initial'] = declare(self, 'initial', ['alpha=0.01'],
                                'initial coordinates/rates as NAME=VALUE [m, rad, per s]',
                                read_only=True)
@@ -128,6 +131,9 @@ class PlantNode(Node):
             raise InputError(f'must be one of {MODES}, got {p["mode"]!r}', 'plant_node', 'mode')
         if p['timeout_policy'] not in ('hold', 'stop'):
             raise InputError("must be 'hold' or 'stop'", 'plant_node', 'timeout_policy')
+        if p['backend'] not in BACKENDS:
+            raise InputError(f'must be one of {BACKENDS}, got {p["backend"]!r}', 'plant_node',
+                             'backend')
         if p['realtime_timing'] not in ('thread', 'timer'):
             raise InputError(f"must be 'thread' or 'timer', got {p['realtime_timing']!r}",
                              'plant_node', 'realtime_timing')
@@ -145,7 +151,10 @@ class PlantNode(Node):
         self.database = RuntimeDatabase.open(db_path, self.model, p['dt'], speeds=[p['speed']])
         self.get_logger().info(f'database {db_path}: {len(self.database.speeds)} airspeed(s), '
                                f'ready in {1e3 * (time.perf_counter() - t0):.1f} ms')
-        self.sim = Simulator(self.database, p['speed'], p['switching'])
+        try:
+            self.sim = Simulator(self.database, p['speed'], p['switching'], backend=p['backend'])
+        except (ValueError, RuntimeError) as exc:     # compiled: no numba, not a switch model
+            raise InputError(str(exc), 'plant_node', 'backend') from None
         initial = {}
         for item in p['initial']:
             name, _, value = item.partition('=')
@@ -169,8 +178,8 @@ class PlantNode(Node):
         safe = np.asarray(p['safe_command'], float)
         self.safe_command = safe if safe.size == self.nc else np.zeros(self.nc)
         self.has_gust = self.model.aero.has_gust
-        self.counters = {'rejected': 0, 'timeouts': 0, 'stale': 0, 'overruns': 0,
-                         'missed': 0, 'resends': 0, 'duplicates': 0}
+        self.counters = {'rejected': 0, 'timeouts': 0, 'stale': 0, 'resends': 0,
+                         'duplicates': 0}
         self.paused = bool(p['start_paused'])
         self._last_warning = {}
         self.finished = False
@@ -191,6 +200,13 @@ class PlantNode(Node):
         self.pub_info = self.create_publisher(String, p['info_topic'], qos.METADATA)
         self.pub_clock = (self.create_publisher(Clock, '/clock', qos.CLOCK)
                           if p['mode'] != 'realtime' else None)
+        # the matched-reader counts of the per-step publishers (see _publish_all)
+        self._params_readers = self.pub_params.handle.get_subscription_count
+        self._region_readers = self.pub_region.handle.get_subscription_count
+        self._state_readers = (self.pub_state.handle.get_subscription_count
+                               if self.pub_state is not None else None)
+        self._clock_readers = (self.pub_clock.handle.get_subscription_count
+                               if self.pub_clock is not None else None)
         self.sub_command = self.create_subscription(
             Float64MultiArray, p['command_topic'], self._on_command,
             qos.for_mode(p['mode'], 'command', p['lockstep_reliability']), raw=True)
@@ -291,14 +307,20 @@ class PlantNode(Node):
 
     def _publish_all(self):
         sim = self.sim
-        if self.pub_clock is not None:
+        # Each per-step topic but the sensors is written only while it has a subscriber: every
+        # publication costs 4-6 us of CPU in the lockstep loop even with no reader (cold caches;
+        # bench/ros_plant.py), and these topics are volatile, so an unmatched publication
+        # reaches nobody anyway. The count is the DDS writer's own (0.2 us to read).
+        if self.pub_clock is not None and self._clock_readers():
             self.pub_clock.publish(encode_clock(sim.t))
         self._sensors_raw = raw = self._enc_sensors.encode(
             sim.outputs(self._inputs()).tolist(), sim.k if self.lockstep else None)
         self.pub_sensors.publish(raw)
-        self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist()))
-        self.pub_region.publish(encode_int32(int(sim.region)))
-        if self.pub_state is not None:
+        if self._params_readers():
+            self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist()))
+        if self._region_readers():
+            self.pub_region.publish(encode_int32(int(sim.region)))
+        if self.pub_state is not None and self._state_readers():
             self.pub_state.publish(self._enc_state.encode(sim.x.tolist()))
 
     def status(self):
@@ -311,7 +333,8 @@ class PlantNode(Node):
                 'sim_time': self.sim.t, 'steps': self.sim.k, 'speed': self.sim.speed,
                 'region': self.model.region_names[self.sim.region],
                 'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': jitter.max_us,
-                'periods': jitter.count, **self.counters}
+                'periods': jitter.count, 'overruns': jitter.overruns, 'missed': jitter.missed,
+                **self.counters}
 
     @ends_quietly
     def _publish_status(self):
@@ -379,10 +402,7 @@ class PlantNode(Node):
                 self.context.try_shutdown()
 
     def _tick(self, now):
-        missed = self._jitter.tick(now)
-        if missed > 0:
-            self.counters['missed'] += missed
-            self.counters['overruns'] += 1
+        self._jitter.tick(now)
         if self.paused:
             return
         stale = self.params['stale_command_timeout']

@@ -233,10 +233,16 @@ class JitterStats:
 
     ``tick(now)`` records the interval since the previous tick: its jitter ``|interval -
     period|`` goes into a histogram of 1 us bins (up to ``max_us``, beyond that into the last
-    bin; the exact maximum is kept separately), an interval of ``m`` periods counts ``m - 1``
-    missed periods and one overrun.  :meth:`summary` reads p50 / p99 from the histogram (to
-    1 us) in well under a millisecond, however long the run - unlike sorting a list of every
-    period, which took milliseconds inside a 1 ms timer callback.
+    bin; the exact maximum is kept separately); an interval longer than 1.5 periods counts as
+    an overrun. :meth:`summary` reads p50 / p99 from the histogram (to 1 us) in well under a
+    millisecond, however long the run - unlike sorting a list of every period, which took
+    milliseconds inside a 1 ms timer callback.
+
+    Missed periods are the periods in which no tick ran, for a callback scheduled on absolute
+    deadlines that skips the periods it overran (an rcl timer, the plant's stepping thread):
+    the periods elapsed since the first tick less the ticks since, ``round((last - first) /
+    period) - count``. A tick that comes 0.6 periods late is jitter and an overrun, not a
+    missed period: its period had its tick, and the next tick keeps to the schedule.
 
     Parameters
     ----------
@@ -256,15 +262,22 @@ class JitterStats:
         self._hist = np.zeros(self._top + 1, dtype=np.int64)
         self.count = 0
         self.max_us = 0.0
-        self.missed = 0
         self.overruns = 0
-        self.last = None
+        self.first = self.last = None
+
+    @property
+    def missed(self):
+        """Periods without a tick since the first tick (exact to one period at any moment)."""
+        if self.first is None:
+            return 0
+        return max(0, round((self.last - self.first) / self.period) - self.count)
 
     def tick(self, now):
-        """Record a callback at time ``now`` [s]; return the missed periods of this interval."""
+        """Record a callback at time ``now`` [s]."""
         last, self.last = self.last, now
         if last is None:
-            return 0
+            self.first = now
+            return
         interval = now - last
         jitter_us = abs(interval - self.period) * 1e6
         b = int(jitter_us)
@@ -272,12 +285,8 @@ class JitterStats:
         self.count += 1
         if jitter_us > self.max_us:
             self.max_us = jitter_us
-        missed = int(round(interval / self.period)) - 1
-        if missed > 0:
-            self.missed += missed
+        if interval > 1.5 * self.period:
             self.overruns += 1
-            return missed
-        return 0
 
     def percentile(self, q, _cumulative=None):
         """The q-th percentile(s) of the jitter [us] (bin centre; 0 before two ticks)."""

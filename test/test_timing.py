@@ -1,0 +1,74 @@
+"""Period statistics of the realtime plant (rosutil.JitterStats) and of the bench's bare timer
+(bench/ros_baselines.timer_stats): missed periods are periods in which no tick ran."""
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from aeroservo_sim.nodes.rosutil import JitterStats
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), 'bench'))
+from ros_baselines import timer_stats  # noqa: E402
+
+T = 1e-3
+
+
+def _ticks(stats, stamps):
+    for t in stamps:
+        stats.tick(t)
+    return stats
+
+
+def _phase_locked(n, late=None, skip=()):
+    """Tick times of a timer on absolute deadlines k T: ``late`` {k: seconds late}, and the
+    periods in ``skip`` without a tick (as an rcl timer that was overrun)."""
+    late = late or {}
+    return np.array([10.0 + k * T + late.get(k, 0.0) for k in range(n) if k not in skip])
+
+
+@pytest.mark.parametrize('how', ['plant', 'bench'])
+def test_a_late_tick_is_jitter_not_a_missed_period(how):
+    # tick 50 comes 0.6 periods late and tick 51 on time: every period had its tick
+    stamps = _phase_locked(1000, late={50: 0.6 * T, 400: 0.9 * T})
+    if how == 'plant':
+        s = _ticks(JitterStats(T), stamps).summary()
+        missed, late, p_max = s['missed'], s['overruns'], s['jitter_max_us']
+    else:
+        s = timer_stats(stamps, T)
+        missed, late, p_max = round(s['missed_fraction'] * 999), s['late_fraction'] * 999, \
+            s['jitter_us']['max']
+    assert missed == 0
+    assert late == pytest.approx(2)            # two intervals longer than 1.5 periods
+    assert p_max == pytest.approx(900, abs=1)  # |1.9 ms - 1 ms|
+
+
+@pytest.mark.parametrize('how', ['plant', 'bench'])
+def test_skipped_periods_are_counted_once_each(how):
+    # 3 periods without a tick (two separate overruns); a late tick in between
+    stamps = _phase_locked(2000, late={700: 0.7 * T}, skip={100, 101, 1500})
+    if how == 'plant':
+        assert _ticks(JitterStats(T), stamps).summary()['missed'] == 3
+    else:
+        assert timer_stats(stamps, T)['missed_fraction'] == pytest.approx(3 / 1999)
+
+
+def test_the_count_holds_between_ticks_and_after_reset():
+    stats = JitterStats(T)
+    stamps = _phase_locked(500, skip={200, 201})
+    _ticks(stats, stamps[:300])
+    assert stats.missed == 2
+    stats.reset()
+    assert stats.missed == 0 and stats.count == 0
+    _ticks(stats, stamps[300:])
+    assert stats.missed == 0
+
+
+def test_percentiles_follow_the_histogram_to_one_microsecond():
+    rng = np.random.default_rng(7)
+    stamps = 10.0 + np.cumsum(T + rng.normal(0, 40e-6, 5000))
+    stats = _ticks(JitterStats(T), stamps)
+    jitter = np.abs(np.diff(stamps) - T) * 1e6
+    for q, got in zip((50, 99), stats.percentile([50, 99])):
+        assert abs(got - np.percentile(jitter, q)) <= 1.0
+    assert stats.max_us == pytest.approx(jitter.max())
