@@ -490,14 +490,16 @@ def run_all(quick=False, only=None, log=print):
     out = {'machine_ros': machine()}
     if only in (None, 'lockstep'):
         log('lockstep vs bare ping-pong')
-        res = measure_lockstep_vs_pingpong(rounds=2 if quick else 3,
-                                           duration=4.0 if quick else 10.0, log=log)
+        # many short interleaved rounds: the machine's speed wanders by 10-30 % within
+        # minutes, and the median of per-round ratios follows a figure and its baseline
+        res = measure_lockstep_vs_pingpong(rounds=2 if quick else 5,
+                                           duration=4.0 if quick else 6.0, log=log)
         out['lockstep_rounds'] = res.pop('rounds')
         out.update(res)
     if only in (None, 'realtime'):
         d = 15.0 if quick else 60.0
         log(f'realtime plant vs bare timer ({d:g} s each)')
-        res = measure_realtime_vs_bare(d, rounds=1, log=log)
+        res = measure_realtime_vs_bare(d, rounds=2 if quick else 3, log=log)
         out['realtime_rounds'] = res.pop('rounds')
         out.update(res)
     out['machine_ros']['loadavg_end'] = list(os.getloadavg())
