@@ -13,6 +13,10 @@
     parameters and region while they have subscribers, as the plant; same Float64MultiArray
     sizes, same QoS), with the same executor, measured the same way (it publishes the same
     status fields).
+``sleep_loop``
+    The machine's floor for ``realtime``: a plain Python loop in its own process, no ROS,
+    sleeping to absolute deadlines like the plant's stepping thread, with the same CPU pinning
+    and priority and the same statistics.
 ``lockstep``
     ``plant_node`` and ``controller_node`` with ``mode:=lockstep`` as two processes; steps
     per second from the plant status over a window after a warm-up.
@@ -292,6 +296,46 @@ def run_bare_timer_peer(period, status_period, priority=0, cpus=''):
     spin(make_node)
 
 
+def measure_sleep_loop(duration=60.0, dt=1e-3, priority=0, cpus=''):
+    """The machine's floor for realtime: a plain Python loop (no ROS, its own process) that
+    sleeps to absolute deadlines as the plant's stepping thread does, with the same
+    scheduling, measured with the same statistics (``rosutil.JitterStats``)."""
+    cmd = [sys.executable, os.path.abspath(__file__), '--sleep-loop', '--period', repr(dt),
+           '--duration', repr(duration), '--priority', str(priority), '--cpus', cpus]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=_env(0),
+                         timeout=duration + 60)
+    if out.returncode != 0:
+        raise RuntimeError(f'sleep loop failed: {out.stderr[-2000:]}')
+    res = json.loads(out.stdout.splitlines()[-1])
+    res.update(priority=priority, cpus=cpus, duration_s=duration,
+               loadavg=os.getloadavg()[0])
+    return res
+
+
+def run_sleep_loop(period, duration, priority=0, cpus=''):
+    """The loop of :func:`measure_sleep_loop`; prints one JSON line."""
+    from aeroservo_sim.nodes.rosutil import JitterStats, apply_scheduling, parse_cpus
+    problems = apply_scheduling(parse_cpus(cpus), priority)
+    stats = JitterStats(period)
+    t0 = time.perf_counter()
+    deadline = t0 + period
+    while time.perf_counter() - t0 < duration:
+        delay = deadline - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        now = time.perf_counter()
+        deadline += period * (1 + max(0, int((now - deadline) // period)))
+        stats.tick(now)
+    s = stats.summary()
+    periods = s['ticks'] + s['missed']
+    print(json.dumps({'missed_fraction': s['missed'] / periods,
+                      'late_fraction': s['overruns'] / periods,
+                      'jitter_us': {'p50': s['jitter_p50_us'], 'p99': s['jitter_p99_us'],
+                                    'max': s['jitter_max_us']},
+                      'rate_hz': s['ticks'] / (stats.last - stats.first),
+                      'refused': problems}))
+
+
 def measure_lockstep(duration=10.0, controller='zero', warmup=1.0, publish_state=False,
                      status_period=0.2, env=None, cpus='', reliability='reliable'):
     """Plant + controller processes in lockstep; steps per second over the window.
@@ -447,19 +491,23 @@ def measure_realtime_vs_bare(duration=60.0, rounds=1, configs=REALTIME_CONFIGS, 
             bare = measure_bare_timer_like_plant(duration, priority=priority, cpus=cpus)
             log(f'  round {i + 1}/{rounds}, {name}: plant realtime ({duration:g} s)')
             rt = measure_realtime(duration, priority=priority, cpus=cpus)
-            rows.append({'config': name, 'bare': bare, 'plant': rt})
-            per.setdefault(name, []).append((bare, rt))
+            log(f'  round {i + 1}/{rounds}, {name}: plain Python sleep loop ({duration:g} s)')
+            floor = measure_sleep_loop(duration, priority=priority, cpus=cpus)
+            rows.append({'config': name, 'bare': bare, 'plant': rt, 'sleep_loop': floor})
+            per.setdefault(name, []).append((bare, rt, floor))
     out = {'rounds': rows, 'realtime_configs': {}}
     for name, pairs in per.items():
-        med = lambda f: float(np.median([f(b, r) for b, r in pairs]))  # noqa: E731
+        med = lambda f: float(np.median([f(*t) for t in pairs]))  # noqa: E731
         cfg = {'cpus': pairs[0][1]['cpus'], 'priority': pairs[0][1]['priority'],
-               'fifo_refused': any(r['fifo_refused'] for _, r in pairs)}
-        for who, idx in (('rt', 1), ('bare_timer', 0)):
-            for key in _RT_KEYS:
-                cfg[f'{who}_{key}'] = med(lambda b, r: (b, r)[idx][key])
+               'fifo_refused': any(r['fifo_refused'] for _, r, _ in pairs)}
+        for who, idx, keys in (('rt', 1, _RT_KEYS), ('bare_timer', 0, _RT_KEYS),
+                               ('sleep_loop', 2, ('rate_hz', 'missed_fraction',
+                                                  'late_fraction'))):
+            for key in keys:
+                cfg[f'{who}_{key}'] = med(lambda *t: t[idx][key])
             for q in ('p50', 'p99', 'max'):
-                cfg[f'{who}_jitter_{q}_us'] = med(lambda b, r: (b, r)[idx]['jitter_us'][q])
-        cfg['rt_jitter_p99_vs_bare'] = med(lambda b, r: r['jitter_us']['p99']
+                cfg[f'{who}_jitter_{q}_us'] = med(lambda *t: t[idx]['jitter_us'][q])
+        cfg['rt_jitter_p99_vs_bare'] = med(lambda b, r, _: r['jitter_us']['p99']
                                            / max(b['jitter_us']['p99'], 1e-9))
         out['realtime_configs'][name] = cfg
     name = REALTIME_HEADLINE
@@ -467,7 +515,8 @@ def measure_realtime_vs_bare(duration=60.0, rounds=1, configs=REALTIME_CONFIGS, 
         name = configs[0][0]          # no SCHED_FIFO permission: the normal figures
     out['realtime_config'] = name
     head = out['realtime_configs'][name]
-    out.update({k: v for k, v in head.items() if k.startswith(('rt_', 'bare_timer_'))})
+    out.update({k: v for k, v in head.items()
+                if k.startswith(('rt_', 'bare_timer_', 'sleep_loop_'))})
     return out
 
 
@@ -512,6 +561,8 @@ def main(argv=None):
     ap.add_argument('--quick', action='store_true')
     ap.add_argument('--only', choices=('realtime', 'lockstep'))
     ap.add_argument('--bare-timer-peer', action='store_true', help=argparse.SUPPRESS)
+    ap.add_argument('--sleep-loop', action='store_true', help=argparse.SUPPRESS)
+    ap.add_argument('--duration', type=float, default=60.0, help=argparse.SUPPRESS)
     ap.add_argument('--period', type=float, default=1e-3, help=argparse.SUPPRESS)
     ap.add_argument('--status-period', type=float, default=0.5, help=argparse.SUPPRESS)
     ap.add_argument('--priority', type=int, default=0, help=argparse.SUPPRESS)
@@ -519,6 +570,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.bare_timer_peer:
         run_bare_timer_peer(args.period, args.status_period, args.priority, args.cpus)
+        return 0
+    if args.sleep_loop:
+        run_sleep_loop(args.period, args.duration, args.priority, args.cpus)
         return 0
     log = (lambda s: print(s, file=sys.stderr, flush=True)) if args.json else print
     out = run_all(args.quick, args.only, log)

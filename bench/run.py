@@ -100,9 +100,11 @@ def table(res):
         lines.append(f'realtime {name:20s}: ' + ', '.join(
             f'{k} {v:.4g}' if isinstance(v, float) else f'{k} {v}' for k, v in cfg.items()))
     for i, row in enumerate(res.get('realtime_rounds', []), 1):
-        for who in ('bare', 'plant'):
+        for who in ('bare', 'plant', 'sleep_loop'):
+            if who not in row:
+                continue
             r = row[who]
-            lines.append(f'realtime round {i} {row["config"]} {who:5s}: rate {r["rate_hz"]:.1f} '
+            lines.append(f'realtime round {i} {row["config"]} {who:10s}: rate {r["rate_hz"]:.1f} '
                          f'Hz, jitter p50 {r["jitter_us"]["p50"]:.1f} / p99 '
                          f'{r["jitter_us"]["p99"]:.1f} / max {r["jitter_us"]["max"]:.0f} us, '
                          f'missed {100 * r["missed_fraction"]:.2f} %, late (> 1.5 periods) '

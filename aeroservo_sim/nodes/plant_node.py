@@ -37,7 +37,7 @@ from ..simulate import BACKENDS, Simulator, initial_state
 from . import qos
 from .cdr import ArrayEncoder, decode_array, encode_clock, encode_int32
 from .rosutil import (JitterStats, all_finite, array_from_msg, declare, declare_scheduling,
-                      ends_quietly, run_node)
+                      ends_quietly, freeze_heap, run_node)
 
 __all__ = ['PlantNode', 'main', 'MODES']
 
@@ -259,6 +259,7 @@ class PlantNode(Node):
             # a callback of the executor thread holding the GIL delays the stepper by at most
             # this long (the default is 5 ms, five periods)
             sys.setswitchinterval(min(sys.getswitchinterval(), 2e-4))
+            freeze_heap()         # before the first period: a full collection takes ~30 ms
             self._stepper.start()
 
     def destroy_node(self):

@@ -40,6 +40,7 @@ import contextlib
 import errno
 import fcntl
 import functools
+import gc
 import sys
 import tempfile
 import threading
@@ -626,6 +627,20 @@ def ends_quietly(callback):
     return wrapper
 
 
+def freeze_heap():
+    """Collect once, then put every object alive now beyond the cyclic garbage collector.
+
+    A node's imports (rclpy, numpy, scipy, numba) leave ~100 000 tracked objects; a full
+    collection walks all of them and takes 30-40 ms, a stall of 30-40 periods in a 1 kHz loop
+    and longer than a lockstep resend timeout, at a moment the collector chooses.
+    ``gc.freeze()`` (the remedy CPython documents for this) leaves only the objects made
+    afterwards to the collector; the frozen ones are never freed, which is what a node's
+    modules and set-up want anyway.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(node_class, args=None):
     """``main()`` of a node: spin ``node_class`` until shutdown, then exit.
 
@@ -638,6 +653,7 @@ def run_node(node_class, args=None):
 
     def factory():
         made.append(node_class())
+        freeze_heap()
         return made[-1]
 
     try:
