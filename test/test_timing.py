@@ -72,3 +72,15 @@ def test_percentiles_follow_the_histogram_to_one_microsecond():
     for q, got in zip((50, 99), stats.percentile([50, 99])):
         assert abs(got - np.percentile(jitter, q)) <= 1.0
     assert stats.max_us == pytest.approx(jitter.max())
+
+
+def test_freeze_heap_puts_the_set_up_beyond_the_collector():
+    import gc
+    from aeroservo_sim.nodes.rosutil import freeze_heap
+    try:
+        freeze_heap()
+        frozen = gc.get_freeze_count()
+        assert frozen > 10000                     # rclpy, numpy and the rest: all frozen
+        assert gc.get_count()[0] < 100            # and the young generation collected
+    finally:
+        gc.unfreeze()
