@@ -143,12 +143,11 @@ class Simulator:
         self.sub = sub
         self.engine = SwitchedSystem(sub, self.switching)
         self._stepper = None
-        if self.backend != 'numpy' and sub.scheme == 'switch':
+        if self.backend == 'compiled' or (self.backend == 'auto' and sub.scheme == 'switch'):
             from . import kernels
-            if kernels.HAVE_NUMBA or self.backend == 'compiled':
+            if self.backend == 'compiled' or kernels.HAVE_NUMBA:
+                # (Stepper refuses a model that is not 'switch', and a missing numba)
                 self._stepper = kernels.Stepper(sub, self.switching, self.model.limits)
-        elif self.backend == 'compiled':
-            raise ValueError("backend 'compiled' steps 'switch' models only")
         self.n_control = len(self.model.inputs)
         self._n = self.model.n
         self._limits = self.model.limits

@@ -314,17 +314,11 @@ def measure_sleep_loop(duration=60.0, dt=1e-3, priority=0, cpus=''):
 
 def run_sleep_loop(period, duration, priority=0, cpus=''):
     """The loop of :func:`measure_sleep_loop`; prints one JSON line."""
-    from aeroservo_sim.nodes.rosutil import JitterStats, apply_scheduling, parse_cpus
+    from aeroservo_sim.nodes.rosutil import JitterStats, apply_scheduling, parse_cpus, periodic
     problems = apply_scheduling(parse_cpus(cpus), priority)
     stats = JitterStats(period)
-    t0 = time.perf_counter()
-    deadline = t0 + period
-    while time.perf_counter() - t0 < duration:
-        delay = deadline - time.perf_counter()
-        if delay > 0:
-            time.sleep(delay)
-        now = time.perf_counter()
-        deadline += period * (1 + max(0, int((now - deadline) // period)))
+    end = time.perf_counter() + duration
+    for now in periodic(period, lambda: time.perf_counter() < end):
         stats.tick(now)
     s = stats.summary()
     periods = s['ticks'] + s['missed']

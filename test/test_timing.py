@@ -84,3 +84,21 @@ def test_freeze_heap_puts_the_set_up_beyond_the_collector():
         assert gc.get_count()[0] < 100            # and the young generation collected
     finally:
         gc.unfreeze()
+
+
+def test_periodic_skips_the_deadlines_it_overran_instead_of_catching_up():
+    import time
+    from aeroservo_sim.nodes.rosutil import periodic
+    stats = JitterStats(T)
+    stamps = []
+    for now in periodic(T, lambda: len(stamps) < 40):
+        stamps.append(now)
+        stats.tick(now)
+        if len(stamps) == 20:
+            time.sleep(3.5 * T)              # an overrun of three and a half periods
+    assert np.all(np.diff(stamps) > 0)
+    # the late wake-up lands in the third period after tick 20 and is its tick; the two
+    # periods before it had none. A loop that caught up would tick three times at once and
+    # count nothing missed.
+    assert stats.missed >= 2
+    assert np.diff(stamps)[20:].min() > 0.2 * T

@@ -23,7 +23,8 @@ import struct
 
 import numpy as np
 
-__all__ = ['ArrayEncoder', 'STEP_TAG', 'decode_array', 'encode_clock', 'encode_int32']
+__all__ = ['ArrayEncoder', 'STEP_TAG', 'decode_array', 'encode_clock', 'encode_int32',
+           'sim_time_parts']
 
 #: Label prefix of the lockstep step tag (the second layout dimension; see rosutil).
 STEP_TAG = 'step='
@@ -103,14 +104,20 @@ def encode_int32(value):
     return _LE + _INT32.pack(value)
 
 
-def encode_clock(t_seconds):
-    """CDR bytes of a ``rosgraph_msgs/Clock`` at ``t_seconds`` (>= 0, rounded to 1 ns)."""
+def sim_time_parts(t_seconds):
+    """``(sec, nanosec)`` of a ``builtin_interfaces/Time`` for a sim time in seconds (>= 0,
+    rounded to 1 ns); ValueError if it is negative, not finite or beyond the int32 seconds."""
     if not t_seconds >= 0.0 or math.isinf(t_seconds):
         raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
     sec, nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
     if sec >= 2**31:
         raise ValueError(f'sim time {t_seconds} s does not fit builtin_interfaces/Time')
-    return _LE + _CLOCK.pack(sec, nanosec)
+    return sec, nanosec
+
+
+def encode_clock(t_seconds):
+    """CDR bytes of a ``rosgraph_msgs/Clock`` at ``t_seconds`` (see :func:`sim_time_parts`)."""
+    return _LE + _CLOCK.pack(*sim_time_parts(t_seconds))
 
 
 def decode_array(raw):

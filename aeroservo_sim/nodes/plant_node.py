@@ -37,7 +37,7 @@ from ..simulate import BACKENDS, Simulator, initial_state
 from . import qos
 from .cdr import ArrayEncoder, decode_array, encode_clock, encode_int32
 from .rosutil import (JitterStats, all_finite, array_from_msg, declare, declare_scheduling,
-                      ends_quietly, freeze_heap, run_node)
+                      ends_quietly, freeze_heap, periodic, run_node)
 
 __all__ = ['PlantNode', 'main', 'MODES']
 
@@ -385,15 +385,9 @@ class PlantNode(Node):
         A tick that comes more than a period late skips the periods it missed (as rcl timers
         do); they are counted by the jitter statistics.
         """
-        period = self.params['dt']
-        deadline = time.perf_counter() + period
         try:
-            while not self._stop.is_set() and self.context.ok():
-                delay = deadline - time.perf_counter()
-                if delay > 0:
-                    time.sleep(delay)
-                now = time.perf_counter()
-                deadline += period * (1 + max(0, int((now - deadline) // period)))
+            for now in periodic(self.params['dt'],
+                                lambda: not self._stop.is_set() and self.context.ok()):
                 with self._lock:
                     self._tick(now)
         except Exception as exc:  # a dead stepping thread must not leave a silent node

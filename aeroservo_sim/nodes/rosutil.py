@@ -44,6 +44,7 @@ import gc
 import sys
 import tempfile
 import threading
+import time
 import math
 import os
 
@@ -56,7 +57,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from .cdr import STEP_TAG   # the prefix of the step tag's label, 'step='
+from .cdr import STEP_TAG, sim_time_parts   # STEP_TAG: the step tag's label prefix
 
 try:
     from rclpy.experimental import EventsExecutor
@@ -65,10 +66,10 @@ except ImportError:  # rclpy older than Jazzy
 
 __all__ = [
     'BackgroundNode', 'JitterStats', 'all_finite', 'apply_scheduling', 'array_from_msg',
-    'check_cpus',
-    'declare', 'declare_scheduling', 'ends_quietly', 'labels_from_msg', 'make_array',
-    'make_executor', 'parse_cpus', 'reserve_domain', 'run_node', 'set_data', 'set_step_tag',
-    'sim_time_msg', 'spin', 'step_tag',
+    'check_cpus', 'declare', 'declare_scheduling', 'ends_quietly', 'freeze_heap',
+    'labels_from_msg', 'make_array', 'make_executor', 'parse_cpus', 'periodic',
+    'reserve_domain', 'run_node', 'set_data', 'set_step_tag', 'sim_time_msg', 'spin',
+    'step_tag',
 ]
 
 
@@ -227,6 +228,25 @@ def all_finite(values):
     if len(values) <= 16:
         return all(map(_isfinite, values.tolist()))
     return bool(np.isfinite(values).all())
+
+
+def periodic(period, keep_going):
+    """Yield the wake-up time [s, perf_counter] of each period of a loop that sleeps to
+    absolute deadlines ``t0 + k period``, while ``keep_going()`` is true.
+
+    A wake-up more than a period late skips the deadlines it missed, as rcl timers do
+    (:class:`JitterStats` counts them); a late one does not shift the following ones.
+    The plant's realtime stepping thread and the bench's plain sleep loop (its floor) run
+    this same loop.
+    """
+    deadline = time.perf_counter() + period
+    while keep_going():
+        delay = deadline - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        now = time.perf_counter()
+        deadline += period * (1 + max(0, int((now - deadline) // period)))
+        yield now
 
 
 class JitterStats:
@@ -507,9 +527,7 @@ def sim_time_msg(t_seconds):
     -------
     builtin_interfaces.msg.Time
     """
-    if not t_seconds >= 0.0 or math.isinf(t_seconds):
-        raise ValueError(f'sim time must be finite and >= 0, got {t_seconds}')
-    sec, nanosec = divmod(round(t_seconds * 1e9), 1_000_000_000)
+    sec, nanosec = sim_time_parts(t_seconds)
     return Time(sec=sec, nanosec=nanosec)
 
 
