@@ -279,10 +279,21 @@ def test_user_class_controller_and_disturbance_node(ros_domain, tmp_path, conner
             assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
         assert 'user_law:PitchDamper' in c.logs()
     assert len(gusts) > 100
-    # every gust sample is the core's 1-cosine gust at some sim time: peak 0.5 m/s reached
-    w = np.array([m.data[0] for m in gusts])
-    peak = OneMinusCosineGust(0.5, 6.35, 17.447, 0.2).sample(np.arange(0, T, 1e-3))[0].max()
-    assert w.max() == pytest.approx(peak, abs=0.01) and np.all((w >= 0) & (w <= 0.5 + 1e-12))
+    # every gust sample is the core's 1-cosine gust at some sim time. Which sim times arrive
+    # depends on the load (/clock and the gust topic keep the latest sample only), so check
+    # what holds at every time: inside the gust (w, w_dot, w_ddot) lie on the curve of
+    # amplitude 0.5 m/s, om = 2 pi U / L; outside all three are zero
+    g = np.array([m.data[:3] for m in gusts])
+    half, om = 0.25, 2 * np.pi * 17.447 / 6.35
+    inside = np.any(g != 0, axis=1)
+    w, wd, wdd = g[inside].T
+    np.testing.assert_allclose((w - half) ** 2 + (wd / om) ** 2, half ** 2, rtol=1e-9)
+    np.testing.assert_allclose(wdd, om ** 2 * (half - w), rtol=1e-9, atol=1e-9)
+    # ... and the node sampled it on sim time: the rise, the fall and the zeros after it
+    # (a machine with three busy loops on its two cores let through ~10 of the 180 rise samples)
+    assert np.sum(wd > 0) >= 3 and np.sum(wd < 0) >= 3 and not inside[0] and not inside[-1]
+    ref = OneMinusCosineGust(0.5, 6.35, 17.447, 0.2).sample(np.arange(0, T, 1e-3))[0]
+    assert np.sum(inside) <= np.sum(ref > 0) + 1
     # the user law in the node reproduces the same law offline bit for bit
     law = load_controller('user_law:PitchDamper', 4, 1, 1e-3)
     offline = simulate(conner, 17.447, T, 1e-3, initial={'alpha': 0.01}, controller=law)

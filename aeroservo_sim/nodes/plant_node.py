@@ -366,13 +366,29 @@ class PlantNode(Node):
         if self.finished:
             self._publish_outputs()
             self._publish_status()
-            try:   # let the last status reach its subscribers before the process ends
-                self.pub_status.wait_for_all_acked(Duration(seconds=1.0))
-            except Exception as exc:  # not supported by every RMW
-                self.get_logger().debug(f'wait_for_all_acked: {exc!r}')
-                time.sleep(0.2)
+            self._flush(deadline=time.monotonic() + 2.0)
             self.get_logger().info(f'finished: {self.sim.k} steps, t = {self.sim.t:.4f} s')
             self.context.try_shutdown()     # ends the spin: the process exits with status 0
+
+    def _flush(self, deadline):
+        """Let every reliable reader acknowledge what we published before the process ends.
+
+        A reader that lags (a recorder, a probe on a loaded machine) would otherwise lose the
+        last steps' sensors and state with the writer; the status alone is not enough.
+        """
+        pubs = [self.pub_status, self.pub_sensors, self.pub_params, self.pub_region,
+                self.pub_state]
+        for pub in pubs:
+            if pub is None or pub.get_subscription_count() == 0:
+                continue
+            remaining = max(deadline - time.monotonic(), 0.0)
+            try:
+                if not pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
+                    self.get_logger().warning(f'{pub.topic_name}: not every reader '
+                                              'acknowledged the last messages before exit')
+            except Exception as exc:  # not supported by every RMW
+                self.get_logger().debug(f'wait_for_all_acked: {exc!r}')
+                time.sleep(min(0.2, remaining))
 
     @ends_quietly
     def _on_tick(self):       # (no argument: rclpy would pass a TimerInfo)
