@@ -88,6 +88,41 @@ def test_sigterm_exits_cleanly_with_single_threaded_executor(ros_domain, tmp_pat
     assert_clean_exit(proc)
 
 
+SELF_SIGNAL = '''
+import os, signal, sys, time
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+from aeroservo_sim.nodes.rosutil import spin
+WHERE = sys.argv[1]
+
+
+class Slow(Node):
+    def __init__(self):
+        super().__init__('slow')
+        if WHERE == 'during':                    # Ctrl-C / SIGTERM while the node is set up
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.1)
+        self.pub = self.create_publisher(Float64MultiArray, 'chatter', 10)
+        if WHERE == 'after':                     # ... or just before it spins
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.1)
+
+
+spin(Slow, args=sys.argv)
+'''
+
+
+@pytest.mark.parametrize('executor', ['single', 'events'])
+@pytest.mark.parametrize('where', ['during', 'after'])
+def test_signal_during_set_up_exits_quietly(ros_domain, tmp_path, where, executor):
+    # seen in CI: a SIGTERM that arrived before the executor existed ended in an RCLError
+    # traceback ("the given context is not valid")
+    cmd = python_cmd(code=SELF_SIGNAL, args=[where])
+    with ros_process(cmd, ros_domain, tmp_path, env={'AEROSERVO_EXECUTOR': executor}) as proc:
+        proc.proc.wait(30.0)
+    assert_clean_exit(proc)
+
+
 def test_array_round_trip_and_validation():
     msg = make_array(np.arange(3.0), ['h', 'alpha', 'beta'])
     dim = msg.layout.dim[0]

@@ -581,7 +581,14 @@ def spin(node_or_nodes, *, args=None, executor=None):
         return
     try:
         with rclpy.init(args=args):
-            nodes = node_or_nodes()
+            try:
+                nodes = node_or_nodes()
+            except Exception:
+                # a signal during set-up shuts the context down under the node, whose next
+                # entity then fails to be created: that is a quiet end, not an error
+                if rclpy.ok():
+                    raise
+                return
             try:
                 _spin_nodes(nodes, executor)
             finally:
@@ -598,9 +605,16 @@ def _as_list(nodes):
 def _spin_nodes(nodes, executor):
     nodes = _as_list(nodes)
     context = nodes[0].context
-    executor = executor or make_executor(context)
-    for node in nodes:
-        executor.add_node(node)
+    if not context.ok():   # (checked first: a failed executor __init__ prints from __del__)
+        return             # a signal arrived before the spin started: nothing to spin
+    try:
+        executor = executor or make_executor(context)
+        for node in nodes:
+            executor.add_node(node)
+    except Exception:
+        if context.ok():
+            raise
+        return
     try:
         if isinstance(executor, Executor):
             executor.spin()
