@@ -4,7 +4,10 @@
     ``plant_node`` with ``mode:=realtime`` (1 kHz) as a separate process; the figures come
     from its ``plant_status`` JSON: achieved rate (steps per wall second between two status
     messages), missed periods (``missed`` counter over the same window, divided by the
-    periods that elapsed: periods in which no step ran, see ``rosutil.JitterStats``), late
+    periods that elapsed: periods whose step never ran; the plant catches up after a late
+    wake-up, see ``rosutil.StepSchedule``), missed wake-ups (periods in which the stepping
+    thread did not wake, what the bare timer and the sleep loop count as missed), steps
+    caught up (run in a later period's wake-up), late
     periods (``overruns``: intervals longer than 1.5 periods, the same way), period jitter
     p50 / p99 / max (the plant's own statistics, over every period since its timer started).
 ``bare_timer``
@@ -183,8 +186,14 @@ def _window(listener, duration, warmup, procs, timeout=60.0, cpu=None):
 def _realtime_stats(start, end, dt):
     (t0, s0), (t1, s1) = start, end
     wall = t1 - t0
+    # the plant's 'missed' are periods whose step never ran (it catches up after a late
+    # wake-up, overrun_policy); 'missed_wakeups' the periods without a wake-up, which is what
+    # a bare timer and the sleep loop count as missed (they do not catch up)
+    wakeups = s1.get('missed_wakeups', s1['missed']) - s0.get('missed_wakeups', s0['missed'])
     return {'rate_hz': (s1['steps'] - s0['steps']) / wall,
             'missed_fraction': (s1['missed'] - s0['missed']) / (wall / dt),
+            'missed_wakeup_fraction': wakeups / (wall / dt),
+            'caught_up_fraction': (s1.get('caught_up', 0) - s0.get('caught_up', 0)) / (wall / dt),
             'overruns': s1['overruns'] - s0['overruns'],
             'late_fraction': (s1['overruns'] - s0['overruns']) / (wall / dt),
             'jitter_us': {'p50': s1['jitter_p50_us'], 'p99': s1['jitter_p99_us'],
@@ -467,7 +476,8 @@ def measure_lockstep_vs_pingpong(rounds=3, duration=10.0, controllers=('gain', '
 #: Realtime configurations: (name, cpus, realtime_priority); PIN = the last CPU.
 REALTIME_CONFIGS = (('default', '', 0), ('pinned_fifo', 'PIN', 80))
 REALTIME_HEADLINE = 'pinned_fifo'
-_RT_KEYS = ('rate_hz', 'missed_fraction', 'late_fraction', 'overruns')
+_RT_KEYS = ('rate_hz', 'missed_fraction', 'missed_wakeup_fraction', 'caught_up_fraction',
+            'late_fraction', 'overruns')
 
 
 def measure_realtime_vs_bare(duration=60.0, rounds=1, configs=REALTIME_CONFIGS, log=print):

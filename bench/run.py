@@ -107,7 +107,11 @@ def table(res):
             lines.append(f'realtime round {i} {row["config"]} {who:10s}: rate {r["rate_hz"]:.1f} '
                          f'Hz, jitter p50 {r["jitter_us"]["p50"]:.1f} / p99 '
                          f'{r["jitter_us"]["p99"]:.1f} / max {r["jitter_us"]["max"]:.0f} us, '
-                         f'missed {100 * r["missed_fraction"]:.2f} %, late (> 1.5 periods) '
+                         f'missed {100 * r["missed_fraction"]:.2f} %'
+                         + (f' (wake-ups {100 * r["missed_wakeup_fraction"]:.2f} %, caught up '
+                            f'{100 * r["caught_up_fraction"]:.2f} %)'
+                            if 'caught_up_fraction' in r else '')
+                         + f', late (> 1.5 periods) '
                          f'{100 * r["late_fraction"]:.2f} %, load {r["loadavg"]:.2f}')
     return '\n'.join(lines)
 

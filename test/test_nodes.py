@@ -210,6 +210,36 @@ def test_bad_commands_are_rejected_and_counted(ros_domain, tmp_path):
         assert 'Traceback' not in log
 
 
+@pytest.mark.parametrize('policy', ['catch_up', 'skip'])
+def test_realtime_overrun_policy_after_a_stall(ros_domain, tmp_path, policy):
+    # stop the realtime plant's process for 80 ms (a stall such as a VM's): with catch_up it
+    # then runs the ~80 steps it owes at once, so its sim time stays on the wall clock and no
+    # step is lost; with skip (an rcl timer's behaviour) those periods have no step
+    import signal
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        with plant(ros_domain, tmp_path, mode='realtime', status_period=0.1,
+                   overrun_policy=policy, catch_up_limit=1000) as p:
+            assert wait_for(lambda: status and statuses(status)[-1]['steps'] > 200, 20.0), \
+                p.logs()
+            before = statuses(status)[-1]
+            os.kill(p.proc.pid, signal.SIGSTOP)
+            time.sleep(0.08)
+            os.kill(p.proc.pid, signal.SIGCONT)
+            assert wait_for(lambda: statuses(status)[-1]['steps'] > before['steps'] + 300, 20.0)
+            assert p.alive
+    s = statuses(status)[-1]
+    stall = s['missed_wakeups'] - before['missed_wakeups']
+    assert stall >= 60, s                      # the wake-ups the stall took
+    # every period since the first wake-up has its step, or is counted missed
+    for st in statuses(status):
+        assert st['steps'] + st['missed'] == st['periods'] + 1 + st['missed_wakeups'], st
+    if policy == 'catch_up':
+        assert s['caught_up'] - before['caught_up'] >= stall and s['missed'] == 0
+    else:
+        assert s['caught_up'] == 0 and s['missed'] == s['missed_wakeups'] >= stall
+
+
 def test_bad_parameter_exits_2_with_message(ros_domain, tmp_path):
     with plant(ros_domain, tmp_path, mode='warp') as p:
         assert wait_for(lambda: not p.alive, 30.0)

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from aeroservo_sim.nodes.rosutil import JitterStats
+from aeroservo_sim.nodes.rosutil import JitterStats, StepSchedule
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(__file__)), 'bench'))
 from ros_baselines import timer_stats  # noqa: E402
@@ -99,6 +99,42 @@ def test_periodic_skips_the_deadlines_it_overran_instead_of_catching_up():
     assert np.all(np.diff(stamps) > 0)
     # the late wake-up lands in the third period after tick 20 and is its tick; the two
     # periods before it had none. A loop that caught up would tick three times at once and
-    # count nothing missed.
+    # count nothing missed. (No bound on the intervals after it: the late wake-up may land
+    # just before the next deadline, 0.17 periods seen.)
     assert stats.missed >= 2
-    assert np.diff(stamps)[20:].min() > 0.2 * T
+
+
+def _schedule(stamps, policy, limit=20, paused=()):
+    sched = StepSchedule(T, policy, limit)
+    steps = [sched.due(t, running=i not in paused) for i, t in enumerate(stamps)]
+    return sched, steps
+
+
+def test_catch_up_runs_every_step_owed_and_keeps_sim_time_on_the_wall_clock():
+    # jitter under half a period moves no step; a wake-up 0.6 periods late runs two steps
+    # and the next, on time, none; the two skipped periods are made up by the next wake-up
+    stamps = _phase_locked(1000, late={50: 0.6 * T, 300: 0.45 * T}, skip={100, 101})
+    sched, steps = _schedule(stamps, 'catch_up')
+    assert sum(steps) == 1000 and sched.missed == 0      # one step per period, none lost
+    assert steps[50:52] == [2, 0] and steps[100] == 3 and steps[300] == 1
+    assert sched.caught_up == 1 + 2
+    # after every wake-up, the steps run so far are the periods begun since the first one
+    for k, t in enumerate(stamps):
+        assert sum(steps[:k + 1]) == round((t - stamps[0]) / T) + 1
+
+
+def test_skip_is_one_step_per_wake_up_and_counts_as_jitter_stats():
+    stamps = _phase_locked(2000, late={700: 0.7 * T}, skip={100, 101, 1500})
+    sched, steps = _schedule(stamps, 'skip')
+    assert set(steps) == {1} and sched.caught_up == 0
+    assert sched.missed == _ticks(JitterStats(T), stamps).missed == 3
+
+
+def test_catch_up_drops_what_exceeds_its_limit_and_pauses_owe_nothing():
+    stamps = _phase_locked(200, skip=set(range(50, 80)))        # a 30-period stall
+    sched, steps = _schedule(stamps, 'catch_up', limit=10)
+    assert steps[50] == 10 and sched.missed == 30 + 1 - 10
+    sched, steps = _schedule(_phase_locked(200), 'catch_up', paused=set(range(20, 60)))
+    assert sum(steps) == 160 and sched.missed == 0 and steps[60] == 1
+    with pytest.raises(ValueError, match='overrun policy'):
+        StepSchedule(T, 'queue')

@@ -6,7 +6,10 @@ Modes (parameter ``mode``, fixed at start):
     Steps at 1/dt of wall-clock time, in a dedicated thread that sleeps to absolute deadlines
     (``realtime_timing: thread``, the default) or from an rclpy timer (``timer``). The latest
     actuator command is held; overruns and period jitter are measured and reported in the
-    status. The thread inherits the node's ``cpus`` and ``realtime_priority``.
+    status. After a late wake-up the steps owed are run at once (``overrun_policy:
+    catch_up``, up to ``catch_up_limit``), so sim time stays locked to the wall clock; with
+    ``skip`` one step per wake-up, as an rcl timer. The thread inherits the node's ``cpus``
+    and ``realtime_priority``.
 ``lockstep``
     Each step waits for the controller's command for that step: the plant publishes the
     sensors of step k, the controller answers, the plant steps. Deterministic, as fast as the
@@ -36,8 +39,8 @@ from ..model import load_model
 from ..simulate import BACKENDS, Simulator, initial_state
 from . import qos
 from .cdr import ArrayEncoder, decode_array, encode_clock, encode_int32
-from .rosutil import (JitterStats, all_finite, array_from_msg, declare, declare_scheduling,
-                      ends_quietly, freeze_heap, periodic, run_node)
+from .rosutil import (JitterStats, StepSchedule, all_finite, array_from_msg, declare,
+                      declare_scheduling, ends_quietly, freeze_heap, periodic, run_node)
 
 __all__ = ['PlantNode', 'main', 'MODES']
 
@@ -119,6 +122,15 @@ class PlantNode(Node):
             self, 'realtime_timing', 'thread',
             'realtime: thread (a stepping thread sleeping to absolute deadlines) | timer (an '
             'rclpy timer)', read_only=True)
+        p['overrun_policy'] = declare(
+            self, 'overrun_policy', 'catch_up',
+            'realtime, after a late wake-up: catch_up (run the steps owed at once: sim time '
+            'stays locked to the wall clock) | skip (one step per wake-up, as an rcl timer)',
+            read_only=True)
+        p['catch_up_limit'] = declare(
+            self, 'catch_up_limit', 20, 'realtime, catch_up: most steps run in one wake-up; '
+            'beyond it the owed steps are dropped (missed)', integer=True, range=(1, 100000),
+            read_only=True)
         for topic, default in (('sensors_topic', 'sensors'),
                                ('parameters_topic', 'nonlinear_parameters'),
                                ('region_topic', 'region'), ('state_topic', 'state'),
@@ -137,6 +149,9 @@ class PlantNode(Node):
         if p['realtime_timing'] not in ('thread', 'timer'):
             raise InputError(f"must be 'thread' or 'timer', got {p['realtime_timing']!r}",
                              'plant_node', 'realtime_timing')
+        if p['overrun_policy'] not in StepSchedule.POLICIES:
+            raise InputError(f'must be one of {StepSchedule.POLICIES}, got '
+                             f'{p["overrun_policy"]!r}', 'plant_node', 'overrun_policy')
         if p['lockstep_reliability'] not in qos.RELIABILITIES:
             raise InputError(f'must be one of {qos.RELIABILITIES}, got '
                              f'{p["lockstep_reliability"]!r}', 'plant_node',
@@ -185,6 +200,7 @@ class PlantNode(Node):
         self.finished = False
         self._last_command_wall = None
         self._jitter = JitterStats(p['dt'])
+        self._schedule = StepSchedule(p['dt'], p['overrun_policy'], p['catch_up_limit'])
         labels = self.sim.sub.outputs
         # -- publishers and subscriptions ---------------------------------------------------
         measurement = qos.for_mode(p['mode'], 'measurement', p['lockstep_reliability'])
@@ -334,8 +350,11 @@ class PlantNode(Node):
                 'sim_time': self.sim.t, 'steps': self.sim.k, 'speed': self.sim.speed,
                 'region': self.model.region_names[self.sim.region],
                 'jitter_p50_us': p50, 'jitter_p99_us': p99, 'jitter_max_us': jitter.max_us,
-                'periods': jitter.count, 'overruns': jitter.overruns, 'missed': jitter.missed,
-                **self.counters}
+                'periods': jitter.count, 'overruns': jitter.overruns,
+                # realtime: periods whose step never ran, steps run late (overrun_policy), and
+                # wake-ups that never came (what an rcl timer would have missed)
+                'missed': self._schedule.missed, 'caught_up': self._schedule.caught_up,
+                'missed_wakeups': jitter.missed, **self.counters}
 
     @ends_quietly
     def _publish_status(self):
@@ -414,7 +433,9 @@ class PlantNode(Node):
 
     def _tick(self, now):
         self._jitter.tick(now)
-        if self.paused:
+        steps = self._schedule.due(now, running=not (self.paused or self.finished
+                                                     or self.sim.status != 'ok'))
+        if not steps:
             return
         stale = self.params['stale_command_timeout']
         if stale > 0 and self._last_command_wall is not None \
@@ -424,7 +445,9 @@ class PlantNode(Node):
                 self.get_logger().warning(f'no command for {stale} s: using safe_command')
             self.command = self.safe_command.copy()
             self._last_command_wall = None
-        if self._advance():
+        for _ in range(steps):       # more than one: catching up after a late wake-up
+            if not self._advance():
+                break
             self._publish_outputs()
         self._finish_if_done()
 

@@ -249,6 +249,61 @@ def periodic(period, keep_going):
         yield now
 
 
+class StepSchedule:
+    """The steps a realtime plant owes at each wake-up: sim time locked to the wall clock.
+
+    Period k (from the first wake-up, ``first + k period``) owes one step. A wake-up at ``now``
+    belongs to period ``round((now - first) / period)``, so jitter under half a period moves
+    no step. Policies:
+
+    ``catch_up``
+        Run every step owed, late: after a wake-up 2.3 periods late, three steps at once. Sim
+        time stays locked to the wall clock and no period's step is lost, unless more than
+        ``limit`` are owed at once (a long stall): those beyond it are dropped and counted as
+        missed.
+    ``skip``
+        One step per wake-up, as an rcl timer: the periods a late wake-up overran have no step
+        (missed), and sim time falls behind the wall clock by one step for each.
+
+    ``missed`` counts the periods whose step never ran (for ``skip`` exactly
+    :attr:`JitterStats.missed`); ``caught_up`` the steps run late, in a later period's wake-up.
+    Periods that pass while paused owe nothing.
+    """
+
+    POLICIES = ('catch_up', 'skip')
+
+    def __init__(self, period, policy='catch_up', limit=20):
+        if policy not in self.POLICIES:
+            raise ValueError(f'overrun policy must be one of {self.POLICIES}, got {policy!r}')
+        self.period, self.policy, self.limit = float(period), policy, max(1, int(limit))
+        self.first = None
+        self.done = 0          # periods accounted for (stepped, dropped or paused through)
+        self.elapsed = 0       # periods owed while running
+        self.steps = 0         # steps run
+        self.caught_up = 0
+
+    @property
+    def missed(self):
+        """Periods whose step never ran."""
+        return max(0, self.elapsed - self.steps)
+
+    def due(self, now, running=True):
+        """Steps to run at wall time ``now`` [s] (0 while not ``running``)."""
+        if self.first is None:
+            self.first, index = now, 0
+        else:
+            index = round((now - self.first) / self.period)
+        owed = max(0, index + 1 - self.done)
+        self.done += owed
+        if not running:
+            return 0
+        self.elapsed += owed
+        n = 1 if self.policy == 'skip' else min(owed, self.limit)
+        self.steps += n
+        self.caught_up += max(0, n - 1)
+        return n
+
+
 class JitterStats:
     """Period statistics of a periodic callback, kept in O(1) per tick.
 
