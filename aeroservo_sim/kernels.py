@@ -481,6 +481,38 @@ def _run_kernel(GT, HT, cvi, cvv, cvn, bp, nbp, shape, npar, dt, x0, U, nsteps, 
     return status, last, counter[0]
 
 
+@njit(**_JIT)
+def _fill_z(z, x, u):
+    """z = [x, u, 1]."""
+    ns = x.shape[0]
+    nu = u.shape[0]
+    for i in range(ns):
+        z[i] = x[i]
+    for j in range(nu):
+        z[ns + j] = u[j]
+    z[ns + nu] = 1.0
+
+
+@njit(**_JIT)
+def _outputs(OT, r, x, u, z, y):
+    """y = C[r] x + D[r] u + y0[r], as one product with [C | D | y0] (see :func:`_mv`)."""
+    _fill_z(z, x, u)
+    _mv(OT, r, z, z.shape[0], OT.shape[2], y)
+
+
+@njit(**_JIT)
+def _step_outputs(GT, HT, cvi, cvv, cvn, bp, nbp, shape, npar, dt, x0, u, event, limits,
+                  ncoord, X, R, r0, OT, z, y):
+    """One step of :func:`_run_kernel` from x0 in region r0 with inputs u (into X[1], R[1]),
+    then the outputs of the new state with the same inputs into y. Returns (status, events)."""
+    status, _, events = _run_kernel(GT, HT, cvi, cvv, cvn, bp, nbp, shape, npar, dt, x0,
+                                    u.reshape((1, u.shape[0])), 1, event, limits, ncoord, X, R,
+                                    r0)
+    if status == 0:
+        _outputs(OT, R[1], X[1], u, z, y)
+    return status, events
+
+
 @njit(cache=True, fastmath=False, parallel=True, nogil=True, error_model='numpy')
 def _run_batch(GT, HT, cvi, cvv, cvn, bp, nbp, shape, npar, dt, X0, U, nsteps, event, limits,
                ncoord, X, R, out):
@@ -586,8 +618,11 @@ class Stepper:
     node, a closed loop with a controller in Python): ``Simulator(backend='compiled')``.
 
     A sequence of single steps gives exactly the states and regions of one :func:`run` over
-    the same inputs. About 3 us per step on the Conner airfoil against ~11 us for the numpy
-    step, whose Python event step (~135 us) dominates its average.
+    the same inputs. About 2 us per step on the Conner airfoil against ~11 us for the numpy
+    step, whose Python event step (~135 us) dominates its average. The outputs ``y = C x +
+    D u + y0`` are compiled as well (:meth:`outputs`, and :meth:`step_outputs` in the same
+    call as the step), always with the same arithmetic, so a loop that mixes the two agrees
+    bit for bit.
 
     Parameters
     ----------
@@ -610,25 +645,58 @@ class Stepper:
         lim, nc = _limits_array(limits, n_coords, sub.n_states)
         self.n_states, self.n_inputs = p.ns, p.nu
         self._head = (p.GT, p.HT, p.cvi, p.cvv, p.cvn, p.bp, p.nbp, p.shape, p.npar, p.dt)
-        self._tail = (switching == 'event', lim, nc)
+        self._event = switching == 'event'
+        self._tail = (self._event, lim, nc)
+        # [C | D | y0] per region, transposed and zero-padded as GT
+        O = np.concatenate([np.asarray(sub.C, float), np.asarray(sub.D, float),
+                            np.asarray(sub.y0, float)[:, :, None]], axis=2)
+        nr, ny = O.shape[:2]
+        self.n_outputs = ny
+        self._OT = np.zeros((nr, O.shape[2], -(-ny // _LANE) * _LANE))
+        self._OT[:, :, :ny] = O.transpose(0, 2, 1)
+        # work arrays, reused by every call (the results handed out are copies)
+        self._X = np.empty((2, p.ns))
+        self._R = np.empty(2, dtype=np.int64)
+        self._z = np.empty(p.ns + p.nu + 1)
+        self._y = np.empty(self._OT.shape[2])
         self.events = 0                            # boundary crossings located so far
         # compile (or load from numba's cache) now: the first call takes 0.1-2 s, too long for
         # the first step of a realtime loop
-        self.step(np.zeros(p.ns), np.zeros(p.nu), 0)
+        self.step_outputs(np.zeros(p.ns), np.zeros(p.nu), 0)
+        self.outputs(np.zeros(p.ns), np.zeros(p.nu), 0)
         self.events = 0
 
+    def _checked(self, x, u):
+        # (the compiled code reads them unchecked: a wrong length must not get that far)
+        if type(x) is not np.ndarray or type(u) is not np.ndarray:
+            x, u = np.asarray(x, float), np.asarray(u, float)
+        if x.shape != (self.n_states,) or u.shape != (self.n_inputs,):
+            raise ValueError(f'x and u have shapes {x.shape} and {u.shape} but should be '
+                             f'({self.n_states},) and ({self.n_inputs},)')
+        return x, u
+
     def step(self, x, u, region):
-        """The state after one step from ``x`` (float64, contiguous) in ``region`` with inputs
-        ``u``: ``(x_next, region_next)``, or ``(None, -1)`` if it diverged."""
-        u = np.ascontiguousarray(u, dtype=float)
-        if u.shape != (self.n_inputs,):
-            raise ValueError(f'u has shape {u.shape} but should be ({self.n_inputs},)')
-        X = np.empty((2, self.n_states))
-        R = np.empty(2, dtype=np.int64)
-        status, _, events = _run_kernel(*self._head, x, u.reshape(1, -1), 1, *self._tail, X, R,
-                                        region)
+        """The state after one step from ``x`` in ``region`` with inputs ``u``: ``(x_next,
+        region_next)``, or ``(None, -1)`` if it diverged."""
+        x1, r1, _ = self.step_outputs(x, u, region)
+        return x1, r1
+
+    def step_outputs(self, x, u, region):
+        """:meth:`step` and the outputs of the new state with the same inputs, in one
+        compiled call: ``(x_next, region_next, y_next)``, or ``(None, -1, None)``."""
+        x, u = self._checked(x, u)
+        status, events = _step_outputs(*self._head, x, u, *self._tail, self._X, self._R,
+                                       region, self._OT, self._z, self._y)
         self.events += events
-        return (X[1], int(R[1])) if status == STATUS_OK else (None, -1)
+        if status != STATUS_OK:
+            return None, -1, None
+        return self._X[1].copy(), int(self._R[1]), self._y[:self.n_outputs].copy()
+
+    def outputs(self, x, u, region):
+        """``y = C x + D u + y0`` of ``region`` (the arithmetic of :meth:`step_outputs`)."""
+        x, u = self._checked(x, u)
+        _outputs(self._OT, region, x, u, self._z, self._y)
+        return self._y[:self.n_outputs].copy()
 
 
 def _run_python(sub, x0, U, switching, lim, nc):

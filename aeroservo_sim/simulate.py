@@ -199,7 +199,23 @@ class Simulator:
     def outputs(self, u):
         """Sensor outputs y for the current state with inputs u."""
         r = self.region
+        if self._stepper is not None:         # the arithmetic of step_outputs
+            return self._stepper.outputs(self.x, u, r)
         return self._C[r] @ self.x + self._D[r] @ u + self._y0[r]
+
+    def step_outputs(self, u):
+        """:meth:`step`, then the outputs of the new state with the same inputs: y, or None
+        if the step diverged. Equal to ``step(u)`` followed by ``outputs(u)``; compiled, both
+        in one call."""
+        if self._stepper is None or self.status != 'ok':
+            return self.outputs(u) if self.step(u) == 'ok' else None
+        x1, r1, y = self._stepper.step_outputs(self.x, u, self.region)
+        if x1 is None:
+            self.status = 'diverged'
+            return None
+        self.x, self.region = x1, r1
+        self.k += 1
+        return y
 
     def parameters(self):
         """Nonlinear parameter values of the current state."""

@@ -53,6 +53,50 @@ def test_decoder_reads_what_rclpy_writes(names, data, tag):
     assert got_tag == tag == step_tag(msg)
 
 
+def _same_reading(reader, raw):
+    """reader.read(raw) gives decode_array(raw)'s values and tag, or its ValueError."""
+    try:
+        expected = cdr.decode_array(raw)
+    except ValueError as exc:
+        with pytest.raises(ValueError, match=str(exc)):
+            reader.read(raw)
+        return None
+    got = reader.read(raw)
+    np.testing.assert_array_equal(got[0], expected[0])
+    assert got[0].dtype == np.float64 and got[1] == expected[1]
+    return got
+
+
+@settings(max_examples=300, deadline=None)
+@given(labels, labels, st.data(), tags)
+def test_reader_reads_as_decode_array(names, other, data, tag):
+    # messages of the reader's layout (the fast path) and of another one (the fallback), as
+    # rclpy writes them, and damaged by a flipped byte or a cut
+    values, msg = _message(names, data, tag)
+    raw = serialize_message(msg)
+    reader = cdr.ArrayReader(msg.layout.dim[0].label, len(values))
+    assert _same_reading(reader, raw)[1] == tag
+    label = ','.join(other)
+    assert _same_reading(cdr.ArrayReader(label, len(other) or 1), raw) is not None
+    i = data.draw(st.integers(0, len(raw) - 1))
+    flipped = bytearray(raw)
+    flipped[i] ^= data.draw(st.integers(1, 255))
+    _same_reading(reader, bytes(flipped))
+    _same_reading(reader, raw[:data.draw(st.integers(0, len(raw) - 1))])
+
+
+def test_reader_takes_its_fast_path_for_its_own_layout(monkeypatch):
+    enc = cdr.ArrayEncoder('flap_moment', 1)
+    reader = cdr.ArrayReader('flap_moment', 1)
+    messages = [enc.encode([0.5], k) for k in (0, 7, 10, 99999, 2**63)] + [enc.encode([0.5])]
+    msg = make_array([0.5], ['flap_moment'], tagged=True)
+    set_step_tag(msg, 3)
+    messages.append(serialize_message(msg))                 # rclpy's bytes as well
+    monkeypatch.setattr(cdr, 'decode_array', None)          # the fallback would fail
+    assert [reader.read(m)[1] for m in messages] == [0, 7, 10, 99999, 2**63, None, 3]
+    assert all(reader.read(m)[0].tolist() == [0.5] for m in messages)
+
+
 def test_decoder_tags_only_the_step_convention():
     for dims, expected in (([], None), (['a'], None), (['a', 'step=12'], 12),
                            (['a', 'step='], None), (['a', 'step=1x'], None),

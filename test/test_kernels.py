@@ -148,6 +148,34 @@ def test_compiled_simulator_across_a_speed_change_and_divergence(conner, db, fla
     assert _rel(X2, X2n) <= 1e-8
 
 
+@pytest.mark.parametrize('backend', ['compiled', 'numpy'])
+def test_step_outputs_is_step_then_outputs(conner, db, flap, backend):
+    # the plant's one call per step (step and the new outputs) equals the offline loop's two
+    # calls bit for bit, through crossings and a divergence; the backends agree to round-off
+    if backend == 'compiled' and not kernels.HAVE_NUMBA:
+        pytest.skip('numba is not importable')
+    U = kernels.input_rows(conner, flap, db.get(17.447), 30000, DT)
+    x0 = reference(conner, db, flap, 17.447, 'event').x[0]
+    one, two, ref = (Simulator(db, 17.447, backend=b, x0=x0) for b in (backend, backend, 'numpy'))
+    for k, u in enumerate(U):
+        if k == 2000:
+            for sim in (one, two, ref):
+                sim.set_speed(25.0)                  # above the flutter speed: diverges
+        y = one.step_outputs(u)
+        if two.step(u) != 'ok':
+            assert y is None and one.status == 'diverged' and one.k == two.k
+            break
+        np.testing.assert_array_equal(y, two.outputs(u))
+        np.testing.assert_array_equal(one.x, two.x)
+        assert one.region == two.region
+        ref.step(u)
+        np.testing.assert_allclose(y, ref.outputs(u), rtol=1e-9, atol=1e-12)
+    else:
+        raise AssertionError('the run at 25 m/s should diverge')
+    assert one.events == two.events > 0
+    assert one.step_outputs(U[0]) is None                 # and stays stopped
+
+
 def test_simulator_backend_arguments(db):
     with pytest.raises(ValueError, match='backend'):
         Simulator(db, 17.447, backend='gpu')
@@ -155,8 +183,12 @@ def test_simulator_backend_arguments(db):
         kernels.Stepper(_synthetic(breakpoints=([-0.02, 0.0, 0.03],), scheme='interpolate'))
     if kernels.HAVE_NUMBA:
         step = kernels.Stepper(db.get(17.447))
-        with pytest.raises(ValueError, match='u has shape'):
-            step.step(np.zeros(22), np.zeros(3), 1)
+        for x, u in ((np.zeros(22), np.zeros(3)), (np.zeros(21), np.zeros(4)),
+                     (np.zeros((1, 22)), np.zeros(4)), ([0.0] * 22, [0.0] * 5)):
+            with pytest.raises(ValueError, match='should be'):
+                step.step(x, u, 1)
+            with pytest.raises(ValueError, match='should be'):
+                step.outputs(x, u, 1)
 
 
 @pytest.mark.parametrize('speed', [17.447, 25.0])

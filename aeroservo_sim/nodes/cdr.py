@@ -23,8 +23,8 @@ import struct
 
 import numpy as np
 
-__all__ = ['ArrayEncoder', 'STEP_TAG', 'decode_array', 'encode_clock', 'encode_int32',
-           'sim_time_parts']
+__all__ = ['ArrayEncoder', 'ArrayReader', 'STEP_TAG', 'decode_array', 'encode_clock',
+           'encode_int32', 'sim_time_parts']
 
 #: Label prefix of the lockstep step tag (the second layout dimension; see rosutil).
 STEP_TAG = 'step='
@@ -77,6 +77,13 @@ class ArrayEncoder:
         self._tagged_head = _LE + _U32.pack(2) + dim0
         self._count = count
 
+    def _after_tag(self, text_length):
+        """Where the constant bytes after a tag text of this length start (past its
+        alignment padding), and the size of the whole message."""
+        end = self._offset + 4 + text_length
+        at = end + -end % 4                    # size, stride, data_offset, data count
+        return 4 + at, 4 + at + 16 + -(at + 16) % 8 + 8 * self.n
+
     def encode(self, values, tag=None):
         """CDR bytes of the message with ``values`` (a sequence of n floats) and a step tag.
 
@@ -97,6 +104,56 @@ class ArrayEncoder:
         return b''.join((self._tagged_head, _U32.pack(len(text)), text, b'\x00' * pad,
                          _UNIT_DIM_TAIL, b'\x00\x00\x00\x00', self._count,
                          b'\x00' * (-end % 8), data))
+
+
+class ArrayReader:
+    """:func:`decode_array` for the messages of one layout (channel names and length), as
+    :class:`ArrayEncoder` and ``rclpy.serialization`` write them: the constant bytes are
+    compared and the tag and the values read at known offsets (~0.5 us instead of ~1.8).
+    Anything else, another layout or malformed bytes, goes to :func:`decode_array`, with its
+    results and errors.
+
+    Parameters
+    ----------
+    label : str
+        ``dim[0].label`` of the expected messages.
+    n : int
+        Their number of values.
+    """
+
+    def __init__(self, label, n):
+        enc = ArrayEncoder(label, n)
+        self.n = enc.n
+        self._nbytes = 8 * enc.n
+        # the constant bytes: padding is left out, as rclpy does not zero it
+        self._plain = enc._plain[:len(enc._plain) - (-(enc._offset + 8) % 8)]
+        self._plain_size = len(enc._plain) + self._nbytes
+        self._head = enc._tagged_head
+        self._text_at = len(enc._tagged_head) + 4
+        self._tag_at = self._text_at + len(_STEP_TAG)
+        self._tail = _UNIT_DIM_TAIL + b'\x00\x00\x00\x00' + enc._count
+        self._enc = enc
+        self._known = {}          # tag text length -> (offset of self._tail, message size)
+
+    def read(self, raw):
+        """``(values, tag)`` as :func:`decode_array` returns them."""
+        size = len(raw)
+        if size >= self._text_at and raw.startswith(self._head):
+            (length,) = _U32.unpack_from(raw, self._text_at - 4)
+            known = self._known.get(length)
+            if known is None and 1 < length - len(_STEP_TAG) <= 21:
+                known = self._known[length] = self._enc._after_tag(length)
+            if known is not None and size == known[1]:
+                end = self._text_at + length
+                digits = raw[self._tag_at:end - 1]
+                if raw.startswith(_STEP_TAG, self._text_at) and raw[end - 1] == 0 \
+                        and digits.isdigit() and raw.startswith(self._tail, known[0]):
+                    return (np.frombuffer(raw, dtype='<f8', count=self.n,
+                                          offset=size - self._nbytes), int(digits))
+        elif size == self._plain_size and raw.startswith(self._plain):
+            return (np.frombuffer(raw, dtype='<f8', count=self.n, offset=size - self._nbytes),
+                    None)
+        return decode_array(raw)
 
 
 def encode_int32(value):

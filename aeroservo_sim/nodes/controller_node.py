@@ -24,7 +24,7 @@ from std_srvs.srv import Trigger
 from ..controllers import load_controller
 from ..errors import InputError
 from . import qos
-from .cdr import ArrayEncoder, decode_array
+from .cdr import ArrayEncoder, ArrayReader
 from .rosutil import all_finite, declare, declare_scheduling, ends_quietly, run_node
 
 __all__ = ['ControllerNode', 'main']
@@ -57,6 +57,7 @@ class ControllerNode(Node):
         self.rejected = 0
         self.pub = self.create_publisher(Float64MultiArray, p['command_topic'],
                                          qos.for_mode(p['mode'], 'command'))
+        self._publish_raw = self.pub.handle.publish_raw    # bytes, without the wrapper
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA)
         self.create_service(Trigger, '~/reset', self._srv_reset)
 
@@ -64,6 +65,8 @@ class ControllerNode(Node):
         try:
             info = json.loads(msg.data)
             n_y, n_u, dt = len(info['sensors']), len(info['inputs']), float(info['dt'])
+            sensor_names = ','.join(str(s['name']) for s in info['sensors'])
+            input_names = ','.join(str(i['name']) for i in info['inputs'])
             reliability = info.get('lockstep_reliability', 'reliable')
             measurement = qos.for_mode(self.params['mode'], 'measurement', reliability)
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
@@ -88,7 +91,8 @@ class ControllerNode(Node):
         self.controller.reset()
         self.info, self._shape, self.dt = info, (n_y, n_u, dt), dt
         # commands go out serialized (cdr.py), in rosutil.make_array's layout
-        self._encoder = ArrayEncoder(','.join(i['name'] for i in info['inputs']), n_u)
+        self._encoder = ArrayEncoder(input_names, n_u)
+        self._reader = ArrayReader(sensor_names, n_y)      # (any other layout is read too)
         self._last = None               # the last command sent (CDR bytes)
         self._last_tag = None
         self.get_logger().info(f'controller {self.params["controller"]!r}: {n_y} sensors -> '
@@ -99,7 +103,7 @@ class ControllerNode(Node):
         if self.controller is None:
             return
         try:
-            y, tag = decode_array(raw)       # a read-only view of the received bytes
+            y, tag = self._reader.read(raw)  # a read-only view of the received bytes
         except ValueError as exc:
             y, tag, why = None, None, f'malformed ({exc})'
         else:
@@ -113,7 +117,7 @@ class ControllerNode(Node):
         if not self.lockstep:
             tag = None
         elif tag is not None and tag == self._last_tag:
-            self.pub.publish(self._last)     # a resent request: the same answer again
+            self._publish_raw(self._last)    # a resent request: the same answer again
             return
         try:
             # a writable copy: a user's law may work on its input in place
@@ -131,7 +135,7 @@ class ControllerNode(Node):
             return
         # tagged with the request's step (untagged for a plant that does not tag)
         self._last, self._last_tag = self._encoder.encode(values, tag), tag
-        self.pub.publish(self._last)
+        self._publish_raw(self._last)
 
     def _srv_reset(self, request, response):
         if self.controller is not None:

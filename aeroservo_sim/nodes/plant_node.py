@@ -38,7 +38,7 @@ from ..errors import InputError
 from ..model import load_model
 from ..simulate import BACKENDS, Simulator, initial_state
 from . import qos
-from .cdr import ArrayEncoder, decode_array, encode_clock, encode_int32
+from .cdr import ArrayEncoder, ArrayReader, encode_clock, encode_int32
 from .rosutil import (JitterStats, StepSchedule, all_finite, array_from_msg, declare,
                       declare_scheduling, ends_quietly, freeze_heap, periodic, run_node)
 
@@ -217,6 +217,7 @@ class PlantNode(Node):
         self.pub_clock = (self.create_publisher(Clock, '/clock', qos.CLOCK)
                           if p['mode'] != 'realtime' else None)
         # the matched-reader counts of the per-step publishers (see _publish_all)
+        self._sensors_handle = self.pub_sensors.handle     # publish_raw without the wrapper
         self._params_readers = self.pub_params.handle.get_subscription_count
         self._region_readers = self.pub_region.handle.get_subscription_count
         self._state_readers = (self.pub_state.handle.get_subscription_count
@@ -241,6 +242,9 @@ class PlantNode(Node):
         self._enc_params = ArrayEncoder(
             ','.join(q.name for q in self.model.nonlinear_parameters), len(self.sim.sub.Cv))
         self._enc_state = ArrayEncoder(','.join(self.sim.sub.states), self.sim.sub.n_states)
+        # commands in the layout the controller node writes them (others are read as well)
+        self._cmd_reader = ArrayReader(','.join(i.name for i in self.model.inputs), self.nc)
+        self._y_next = None                # outputs computed with the last step, not yet sent
         self._sensors_raw = None           # the last sensors sent (resent as they are)
         self._publish_info()
         # -- timers -------------------------------------------------------------------------
@@ -330,9 +334,12 @@ class PlantNode(Node):
         # reaches nobody anyway. The count is the DDS writer's own (0.2 us to read).
         if self.pub_clock is not None and self._clock_readers():
             self.pub_clock.publish(encode_clock(sim.t))
+        y, self._y_next = self._y_next, None      # from the step just taken, if any
+        if y is None:
+            y = sim.outputs(self._inputs())
         self._sensors_raw = raw = self._enc_sensors.encode(
-            sim.outputs(self._inputs()).tolist(), sim.k if self.lockstep else None)
-        self.pub_sensors.publish(raw)
+            y.tolist(), sim.k if self.lockstep else None)
+        self._sensors_handle.publish_raw(raw)
         if self._params_readers():
             self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist()))
         if self._region_readers():
@@ -371,7 +378,9 @@ class PlantNode(Node):
         """One step with the current inputs; False once the run cannot go on."""
         if self.sim.status != 'ok' or self.finished:
             return False
-        if self.sim.step(self._inputs()) != 'ok':
+        # the step and the outputs of the new state with the same inputs, in one compiled call
+        self._y_next = self.sim.step_outputs(self._inputs())
+        if self._y_next is None:
             self.get_logger().error(f'diverged at t = {self.sim.t:.4f} s '
                                     f'(a coordinate passed its limit); stepping stopped')
             self._publish_status()
@@ -540,7 +549,7 @@ class PlantNode(Node):
     @ends_quietly
     def _on_command(self, raw):
         try:
-            u, tag = decode_array(raw)             # a read-only view of the received bytes
+            u, tag = self._cmd_reader.read(raw)    # a read-only view of the received bytes
         except ValueError as exc:
             self._reject(self.params['command_topic'], f'malformed message: {exc}')
             return
