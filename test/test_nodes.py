@@ -240,6 +240,29 @@ def test_realtime_overrun_policy_after_a_stall(ros_domain, tmp_path, policy):
         assert s['caught_up'] == 0 and s['missed'] == s['missed_wakeups'] >= stall
 
 
+def _rt_priorities(pid):
+    """SCHED_FIFO priority of each thread of a process (0: normal scheduling)."""
+    out = []
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        with open(f'/proc/{pid}/task/{tid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        out.append(int(fields[37]) if int(fields[38]) == 1 else 0)   # rt_priority, policy
+    return sorted(out)
+
+
+def test_realtime_stepping_thread_runs_above_the_other_threads(ros_domain, tmp_path):
+    with Probe(ros_domain) as probe:
+        status = probe.subscribe(String, 'plant_status', qos.STATUS)
+        with plant(ros_domain, tmp_path, mode='realtime', status_period=0.1,
+                   realtime_priority=10) as p:
+            assert wait_for(lambda: status and statuses(status)[-1]['steps'] > 50, 20.0), \
+                p.logs()
+            if 'not permitted' in p.stderr():
+                pytest.skip('SCHED_FIFO is not permitted here')
+            prio = _rt_priorities(p.proc.pid)
+    assert prio[-1] == 11 and prio[:-1] == [10] * (len(prio) - 1), prio
+
+
 def test_bad_parameter_exits_2_with_message(ros_domain, tmp_path):
     with plant(ros_domain, tmp_path, mode='warp') as p:
         assert wait_for(lambda: not p.alive, 30.0)

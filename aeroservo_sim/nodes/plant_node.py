@@ -8,8 +8,8 @@ Modes (parameter ``mode``, fixed at start):
     actuator command is held; overruns and period jitter are measured and reported in the
     status. After a late wake-up the steps owed are run at once (``overrun_policy:
     catch_up``, up to ``catch_up_limit``), so sim time stays locked to the wall clock; with
-    ``skip`` one step per wake-up, as an rcl timer. The thread inherits the node's ``cpus``
-    and ``realtime_priority``.
+    ``skip`` one step per wake-up, as an rcl timer. The thread runs on the node's ``cpus``,
+    with SCHED_FIFO ``realtime_priority + 1`` (when set): above the process's other threads.
 ``lockstep``
     Each step waits for the controller's command for that step: the plant publishes the
     sensors of step k, the controller answers, the plant steps. Deterministic, as fast as the
@@ -156,7 +156,7 @@ class PlantNode(Node):
             raise InputError(f'must be one of {qos.RELIABILITIES}, got '
                              f'{p["lockstep_reliability"]!r}', 'plant_node',
                              'lockstep_reliability')
-        declare_scheduling(self)
+        self._priority = declare_scheduling(self)[1]
         # -- core objects -------------------------------------------------------------------
         self.model = load_model(p['model'])
         db_path = p['database'] or os.path.join(
@@ -429,6 +429,14 @@ class PlantNode(Node):
         A tick that comes more than a period late skips the periods it missed (as rcl timers
         do); they are counted by the jitter statistics.
         """
+        if self._priority:
+            # one above the process's other threads (executor, DDS), which share its CPUs and
+            # its SCHED_FIFO priority: none of them delays a wake-up by running on
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO,
+                                      os.sched_param(min(self._priority + 1, 99)))
+            except OSError as exc:
+                self.get_logger().warning(f'stepping thread priority: {exc}')
         try:
             for now in periodic(self.params['dt'],
                                 lambda: not self._stop.is_set() and self.context.ok()):
