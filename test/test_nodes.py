@@ -210,8 +210,9 @@ def test_bad_commands_are_rejected_and_counted(ros_domain, tmp_path):
         assert 'Traceback' not in log
 
 
-@pytest.mark.parametrize('policy', ['catch_up', 'skip'])
-def test_realtime_overrun_policy_after_a_stall(ros_domain, tmp_path, policy):
+@pytest.mark.parametrize('policy, timing', [('catch_up', 'thread'), ('skip', 'thread'),
+                                            ('catch_up', 'timer')])
+def test_realtime_overrun_policy_after_a_stall(ros_domain, tmp_path, policy, timing):
     # stop the realtime plant's process for 80 ms (a stall such as a VM's): with catch_up it
     # then runs the ~80 steps it owes at once, so its sim time stays on the wall clock and no
     # step is lost; with skip (an rcl timer's behaviour) those periods have no step
@@ -219,7 +220,7 @@ def test_realtime_overrun_policy_after_a_stall(ros_domain, tmp_path, policy):
     with Probe(ros_domain) as probe:
         status = probe.subscribe(String, 'plant_status', qos.STATUS)
         with plant(ros_domain, tmp_path, mode='realtime', status_period=0.1,
-                   overrun_policy=policy, catch_up_limit=1000) as p:
+                   overrun_policy=policy, catch_up_limit=1000, realtime_timing=timing) as p:
             assert wait_for(lambda: status and statuses(status)[-1]['steps'] > 200, 20.0), \
                 p.logs()
             before = statuses(status)[-1]
