@@ -21,7 +21,7 @@ plant_node:
     stale_command_timeout: 0.05    # s (wall), realtime
     realtime_timing: thread        # thread (sleeps to absolute deadlines) | timer (rclpy timer)
     overrun_policy: catch_up       # realtime after a late wake-up: catch_up (run the steps owed) | skip
-    catch_up_limit: 20             # most steps run in one wake-up; beyond: dropped, counted missed
+    catch_up_limit: 200            # most steps run in one wake-up; beyond: dropped, counted missed
     safe_command: [0.0]
     start_paused: false
     cpus: ""                       # taskset -c list for the process, e.g. "1"; "": unchanged

@@ -138,3 +138,31 @@ def test_catch_up_drops_what_exceeds_its_limit_and_pauses_owe_nothing():
     assert sum(steps) == 160 and sched.missed == 0 and steps[60] == 1
     with pytest.raises(ValueError, match='overrun policy'):
         StepSchedule(T, 'queue')
+
+
+def test_with_the_deadline_index_a_late_first_wake_up_moves_no_step():
+    # the first wake-up 0.6 periods late: counted from it, every on-time wake-up after would
+    # look 0.4 periods early, and jitter of 0.1 period would move steps; with the deadline
+    # index of the sleep loop (rosutil.periodic) each period gets exactly its step
+    stamps = _phase_locked(1000, late={0: 0.6 * T, 200: 0.15 * T, 500: 0.2 * T}, skip={700})
+    index = [k for k in range(1000) if k != 700]
+    sched = StepSchedule(T, 'catch_up')
+    steps = [sched.due(t, True, k) for t, k in zip(stamps, index)]
+    assert sum(steps) == 1000 and sched.missed == 0 and sched.caught_up == 1
+    assert steps[700] == 2 and steps.count(1) == 998          # 700's step ran with 701's
+    by_time = StepSchedule(T, 'catch_up')
+    steps = [by_time.due(t) for t in stamps]
+    assert by_time.caught_up > 1                                # the anchoring it avoids
+
+
+def test_periodic_reports_the_deadline_each_wake_up_serves():
+    import time
+    from aeroservo_sim.nodes.rosutil import periodic
+    got = []
+    for now, k in periodic(T, lambda: len(got) < 30, index=True):
+        got.append(k)
+        if len(got) == 10:
+            time.sleep(3.5 * T)
+    # (a loaded machine may make any wake-up late: only what holds then is asserted)
+    assert all(b - a >= 1 for a, b in zip(got, got[1:]))
+    assert got[10] - got[9] >= 3                  # the 3.5-period overrun's deadlines

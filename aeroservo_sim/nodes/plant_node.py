@@ -128,8 +128,8 @@ class PlantNode(Node):
             'stays locked to the wall clock) | skip (one step per wake-up, as an rcl timer)',
             read_only=True)
         p['catch_up_limit'] = declare(
-            self, 'catch_up_limit', 20, 'realtime, catch_up: most steps run in one wake-up; '
-            'beyond it the owed steps are dropped (missed)', integer=True, range=(1, 100000),
+            self, 'catch_up_limit', 200, 'realtime, catch_up: most steps run in one wake-up; '
+            'beyond it the owed steps are dropped (missed: sim time falls behind)', integer=True, range=(1, 100000),
             read_only=True)
         for topic, default in (('sensors_topic', 'sensors'),
                                ('parameters_topic', 'nonlinear_parameters'),
@@ -426,8 +426,9 @@ class PlantNode(Node):
     def _realtime_loop(self):
         """The realtime stepping thread: sleep to the next absolute deadline, tick, repeat.
 
-        A tick that comes more than a period late skips the periods it missed (as rcl timers
-        do); they are counted by the jitter statistics.
+        A wake-up that comes more than a period late skips the deadlines it missed (as rcl
+        timers do; the jitter statistics count them); ``_tick`` then runs the steps those
+        periods owe (``overrun_policy``).
         """
         if self._priority:
             # one above the process's other threads (executor, DDS), which share its CPUs and
@@ -438,20 +439,23 @@ class PlantNode(Node):
             except OSError as exc:
                 self.get_logger().warning(f'stepping thread priority: {exc}')
         try:
-            for now in periodic(self.params['dt'],
-                                lambda: not self._stop.is_set() and self.context.ok()):
+            for now, k in periodic(self.params['dt'],
+                                   lambda: not self._stop.is_set() and self.context.ok(),
+                                   index=True):
                 with self._lock:
-                    self._tick(now)
+                    self._tick(now, k)
         except Exception as exc:  # a dead stepping thread must not leave a silent node
             if self.context.ok():
                 self.get_logger().error(f'realtime stepping stopped: {exc!r}')
                 self.exit_code = 1
                 self.context.try_shutdown()
 
-    def _tick(self, now):
+    def _tick(self, now, period=None):
+        """A realtime wake-up at ``now``, serving deadline ``period`` when it is known (the
+        stepping thread; an rclpy timer's wake-ups are placed by their time)."""
         self._jitter.tick(now)
-        steps = self._schedule.due(now, running=not (self.paused or self.finished
-                                                     or self.sim.status != 'ok'))
+        steps = self._schedule.due(now, not (self.paused or self.finished
+                                             or self.sim.status != 'ok'), period)
         if not steps:
             return
         stale = self.params['stale_command_timeout']
@@ -602,6 +606,7 @@ class PlantNode(Node):
             if prm.name == 'speed':
                 try:
                     self.sim.set_speed(float(prm.value))
+                    self._y_next = None          # other sub-systems: other outputs
                 except (ValueError, TypeError) as exc:
                     return SetParametersResult(successful=False, reason=str(exc))
                 self.get_logger().info(f'airspeed now {self.sim.speed} m/s')
@@ -615,6 +620,7 @@ class PlantNode(Node):
 
     def _reset(self, response):
         self.sim.reset()
+        self._y_next = None
         self.command = np.zeros(self.nc)
         self.finished = False
         response.success = True

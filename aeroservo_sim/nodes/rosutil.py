@@ -230,23 +230,27 @@ def all_finite(values):
     return bool(np.isfinite(values).all())
 
 
-def periodic(period, keep_going):
+def periodic(period, keep_going, index=False):
     """Yield the wake-up time [s, perf_counter] of each period of a loop that sleeps to
-    absolute deadlines ``t0 + k period``, while ``keep_going()`` is true.
+    absolute deadlines ``t0 + k period``, while ``keep_going()`` is true; with ``index``,
+    ``(time, k)``: k is the deadline the wake-up serves (the last one before it, from 0).
 
     A wake-up more than a period late skips the deadlines it missed, as rcl timers do
     (:class:`JitterStats` counts them); a late one does not shift the following ones.
     The plant's realtime stepping thread and the bench's plain sleep loop (its floor) run
     this same loop.
     """
-    deadline = time.perf_counter() + period
+    start = time.perf_counter()
+    deadline, k = start + period, 0
     while keep_going():
         delay = deadline - time.perf_counter()
         if delay > 0:
             time.sleep(delay)
         now = time.perf_counter()
-        deadline += period * (1 + max(0, int((now - deadline) // period)))
-        yield now
+        late = max(0, int((now - deadline) // period))      # deadlines overrun
+        yield (now, k + late) if index else now
+        k += 1 + late
+        deadline = start + (k + 1) * period
 
 
 class StepSchedule:
@@ -272,7 +276,7 @@ class StepSchedule:
 
     POLICIES = ('catch_up', 'skip')
 
-    def __init__(self, period, policy='catch_up', limit=20):
+    def __init__(self, period, policy='catch_up', limit=200):
         if policy not in self.POLICIES:
             raise ValueError(f'overrun policy must be one of {self.POLICIES}, got {policy!r}')
         self.period, self.policy, self.limit = float(period), policy, max(1, int(limit))
@@ -287,12 +291,20 @@ class StepSchedule:
         """Periods whose step never ran."""
         return max(0, self.elapsed - self.steps)
 
-    def due(self, now, running=True):
-        """Steps to run at wall time ``now`` [s] (0 while not ``running``)."""
+    def due(self, now, running=True, index=None):
+        """Steps to run at wall time ``now`` [s] (0 while not ``running``).
+
+        ``index``: the period this wake-up serves, when the caller knows it (the deadline
+        index of :func:`periodic`); else it is ``round((now - first) / period)``, which counts
+        from the first wake-up and so takes that one's lateness for all of them.
+        """
         if self.first is None:
-            self.first, index = now, 0
-        else:
+            self.first = now
+            self._index0 = index
+        if index is None:
             index = round((now - self.first) / self.period)
+        else:
+            index -= self._index0
         owed = max(0, index + 1 - self.done)
         self.done += owed
         if not running:
