@@ -109,7 +109,7 @@ class ArrayEncoder:
 class ArrayReader:
     """:func:`decode_array` for the messages of one layout (channel names and length), as
     :class:`ArrayEncoder` and ``rclpy.serialization`` write them: the constant bytes are
-    compared and the tag and the values read at known offsets (~0.5 us instead of ~1.8).
+    compared and the tag and the values read at known offsets (1.4 us instead of 2.0 here).
     Anything else, another layout or malformed bytes, goes to :func:`decode_array`, with its
     results and errors.
 
