@@ -618,8 +618,9 @@ class Stepper:
     node, a closed loop with a controller in Python): ``Simulator(backend='compiled')``.
 
     A sequence of single steps gives exactly the states and regions of one :func:`run` over
-    the same inputs. About 2 us per step on the Conner airfoil against ~11 us for the numpy
-    step, whose Python event step (~135 us) dominates its average. The outputs ``y = C x +
+    the same inputs. About 3-4 us per call on the Conner airfoil (~2 us of it numba's
+    dispatch of the arguments) against ~11 us for the numpy step, whose Python event step
+    (~135 us) dominates its average. The outputs ``y = C x +
     D u + y0`` are compiled as well (:meth:`outputs`, and :meth:`step_outputs` in the same
     call as the step), always with the same arithmetic, so a loop that mixes the two agrees
     bit for bit.
@@ -645,8 +646,7 @@ class Stepper:
         lim, nc = _limits_array(limits, n_coords, sub.n_states)
         self.n_states, self.n_inputs = p.ns, p.nu
         self._head = (p.GT, p.HT, p.cvi, p.cvv, p.cvn, p.bp, p.nbp, p.shape, p.npar, p.dt)
-        self._event = switching == 'event'
-        self._tail = (self._event, lim, nc)
+        self._tail = (switching == 'event', lim, nc)
         # [C | D | y0] per region, transposed and zero-padded as GT
         O = np.concatenate([np.asarray(sub.C, float), np.asarray(sub.D, float),
                             np.asarray(sub.y0, float)[:, :, None]], axis=2)

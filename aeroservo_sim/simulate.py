@@ -209,6 +209,9 @@ class Simulator:
         in one call."""
         if self._stepper is None or self.status != 'ok':
             return self.outputs(u) if self.step(u) == 'ok' else None
+        return self._step_compiled(u)
+
+    def _step_compiled(self, u):
         x1, r1, y = self._stepper.step_outputs(self.x, u, self.region)
         if x1 is None:
             self.status = 'diverged'
@@ -227,12 +230,7 @@ class Simulator:
             return self.status
         r = self.region
         if self._stepper is not None:
-            x1, r1 = self._stepper.step(self.x, u, r)
-            if x1 is None:
-                self.status = 'diverged'
-                return self.status
-            self.x, self.region = x1, r1
-            self.k += 1
+            self._step_compiled(u)
             return self.status
         if self._plain:
             x1 = self._Ad[r] @ self.x + self._Bd[r] @ u + self._cd[r]

@@ -166,3 +166,19 @@ def test_periodic_reports_the_deadline_each_wake_up_serves():
     # (a loaded machine may make any wake-up late: only what holds then is asserted)
     assert all(b - a >= 1 for a, b in zip(got, got[1:]))
     assert got[10] - got[9] >= 3                  # the 3.5-period overrun's deadlines
+
+
+def test_jitter_stats_by_deadline_index_agree_with_the_schedule_exactly():
+    # the last wake-up 0.7 periods late: by time that looks like one missed period (it
+    # rounds into the next one), by its deadline index it is none; the plant reports both
+    # counts from the same wake-ups, so they must use the same basis
+    stamps = _phase_locked(100, late={99: 0.7 * T}, skip={40, 41})
+    index = [k for k in range(100) if k not in (40, 41)]
+    by_time = _ticks(JitterStats(T), stamps)
+    assert by_time.missed == 3
+    stats, sched = JitterStats(T), StepSchedule(T, 'skip')
+    for t, k in zip(stamps, index):
+        stats.tick(t, k)
+        sched.due(t, True, k)
+        assert stats.missed == sched.missed
+    assert stats.missed == 2

@@ -129,8 +129,8 @@ class PlantNode(Node):
             read_only=True)
         p['catch_up_limit'] = declare(
             self, 'catch_up_limit', 200, 'realtime, catch_up: most steps run in one wake-up; '
-            'beyond it the owed steps are dropped (missed: sim time falls behind)', integer=True, range=(1, 100000),
-            read_only=True)
+            'beyond it the owed steps are dropped (missed: sim time falls behind)',
+            integer=True, range=(1, 100000), read_only=True)
         for topic, default in (('sensors_topic', 'sensors'),
                                ('parameters_topic', 'nonlinear_parameters'),
                                ('region_topic', 'region'), ('state_topic', 'state'),
@@ -453,7 +453,7 @@ class PlantNode(Node):
     def _tick(self, now, period=None):
         """A realtime wake-up at ``now``, serving deadline ``period`` when it is known (the
         stepping thread; an rclpy timer's wake-ups are placed by their time)."""
-        self._jitter.tick(now)
+        self._jitter.tick(now, period)
         steps = self._schedule.due(now, not (self.paused or self.finished
                                              or self.sim.status != 'ok'), period)
         if not steps:

@@ -65,8 +65,8 @@ except ImportError:  # rclpy older than Jazzy
     EventsExecutor = None
 
 __all__ = [
-    'BackgroundNode', 'JitterStats', 'all_finite', 'apply_scheduling', 'array_from_msg',
-    'check_cpus', 'declare', 'declare_scheduling', 'ends_quietly', 'freeze_heap',
+    'BackgroundNode', 'JitterStats', 'StepSchedule', 'all_finite', 'apply_scheduling',
+    'array_from_msg', 'check_cpus', 'declare', 'declare_scheduling', 'ends_quietly', 'freeze_heap',
     'labels_from_msg', 'make_array', 'make_executor', 'parse_cpus', 'periodic',
     'reserve_domain', 'run_node', 'set_data', 'set_step_tag', 'sim_time_msg', 'spin',
     'step_tag',
@@ -256,9 +256,9 @@ def periodic(period, keep_going, index=False):
 class StepSchedule:
     """The steps a realtime plant owes at each wake-up: sim time locked to the wall clock.
 
-    Period k (from the first wake-up, ``first + k period``) owes one step. A wake-up at ``now``
-    belongs to period ``round((now - first) / period)``, so jitter under half a period moves
-    no step. Policies:
+    Period k (from the first wake-up, ``first + k period``) owes one step. A wake-up belongs
+    to the period of the deadline it serves, when the caller knows it (``index``: the deadline
+    index of :func:`periodic`), else to ``round((now - first) / period)``. Policies:
 
     ``catch_up``
         Run every step owed, late: after a wake-up 2.3 periods late, three steps at once. Sim
@@ -270,8 +270,9 @@ class StepSchedule:
         (missed), and sim time falls behind the wall clock by one step for each.
 
     ``missed`` counts the periods whose step never ran (for ``skip`` exactly
-    :attr:`JitterStats.missed`); ``caught_up`` the steps run late, in a later period's wake-up.
-    Periods that pass while paused owe nothing.
+    :attr:`JitterStats.missed` of the same wake-ups, given the same ``index``); ``caught_up``
+    the steps run late, in a later period's wake-up. Periods that pass while paused owe
+    nothing.
     """
 
     POLICIES = ('catch_up', 'skip')
@@ -280,7 +281,7 @@ class StepSchedule:
         if policy not in self.POLICIES:
             raise ValueError(f'overrun policy must be one of {self.POLICIES}, got {policy!r}')
         self.period, self.policy, self.limit = float(period), policy, max(1, int(limit))
-        self.first = None
+        self.first = self._index0 = None
         self.done = 0          # periods accounted for (stepped, dropped or paused through)
         self.elapsed = 0       # periods owed while running
         self.steps = 0         # steps run
@@ -294,9 +295,9 @@ class StepSchedule:
     def due(self, now, running=True, index=None):
         """Steps to run at wall time ``now`` [s] (0 while not ``running``).
 
-        ``index``: the period this wake-up serves, when the caller knows it (the deadline
-        index of :func:`periodic`); else it is ``round((now - first) / period)``, which counts
-        from the first wake-up and so takes that one's lateness for all of them.
+        ``index``: the deadline this wake-up serves, when the caller knows it (the deadline
+        index of :func:`periodic`); else ``round((now - first) / period)``, which counts from
+        the first wake-up and so takes that one's lateness for all of them.
         """
         if self.first is None:
             self.first = now
@@ -329,8 +330,10 @@ class JitterStats:
     Missed periods are the periods in which no tick ran, for a callback scheduled on absolute
     deadlines that skips the periods it overran (an rcl timer, the plant's stepping thread):
     the periods elapsed since the first tick less the ticks since, ``round((last - first) /
-    period) - count``. A tick that comes 0.6 periods late is jitter and an overrun, not a
-    missed period: its period had its tick, and the next tick keeps to the schedule.
+    period) - count``, or with the deadline index of each tick (``tick(now, index)``, as
+    :func:`periodic` gives it) exactly ``index_last - index_first - count``. A tick that
+    comes 0.6 periods late is jitter and an overrun, not a missed period: its period had its
+    tick, and the next tick keeps to the schedule.
 
     Parameters
     ----------
@@ -352,19 +355,24 @@ class JitterStats:
         self.max_us = 0.0
         self.overruns = 0
         self.first = self.last = None
+        self._index0 = self._index = None
 
     @property
     def missed(self):
-        """Periods without a tick since the first tick (exact to one period at any moment)."""
+        """Periods without a tick since the first tick (by time: exact to one period at any
+        moment; by deadline index: exact)."""
         if self.first is None:
             return 0
+        if self._index is not None:
+            return max(0, self._index - self._index0 - self.count)
         return max(0, round((self.last - self.first) / self.period) - self.count)
 
-    def tick(self, now):
-        """Record a callback at time ``now`` [s]."""
+    def tick(self, now, index=None):
+        """Record a callback at time ``now`` [s], serving deadline ``index`` if known."""
         last, self.last = self.last, now
+        self._index = index
         if last is None:
-            self.first = now
+            self.first, self._index0 = now, index
             return
         interval = now - last
         jitter_us = abs(interval - self.period) * 1e6
