@@ -11,9 +11,10 @@ of 4 s lockstep / ping-pong runs per configuration, 2 rounds of 15 s realtime ru
 configuration. The full run takes about 25 minutes (3 interleaved rounds of 60 s realtime
 runs, 5 rounds of 6 s lockstep runs, the whole of ``bench/core.py``); its figures are
 medians over the rounds, ratios medians of the per-round ratios. The lockstep and realtime
-figures are measured in several configurations (``bench/ros_plant.py``: LOCKSTEP_CONFIGS, REALTIME_CONFIGS), each against a
-baseline with the same QoS, CPU pinning and scheduling; the headline keys (``lockstep_hz``,
-``rt_*``) are those of the configuration named by ``lockstep_config`` / ``realtime_config``.
+figures are measured in several configurations (``bench/ros_plant.py``: LOCKSTEP_CONFIGS,
+REALTIME_CONFIGS), each against a baseline with the same QoS, CPU pinning and scheduling; the
+headline keys (``lockstep_hz``, ``rt_*``) are those of the configuration named by
+``lockstep_config`` / ``realtime_config``.
 """
 import argparse
 import json
