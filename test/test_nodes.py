@@ -100,8 +100,10 @@ def _paused_at(message):
 
 def test_airspeed_change_at_run_time(ros_domain, tmp_path, conner):
     # pause mid-run, change the airspeed through the parameter service, run on: the plant
-    # continues from the same state with the other airspeed's sub-systems, as the core does
-    T, U1, U2 = 1.0, 17.447, 6.453
+    # continues from the same state with the other airspeed's sub-systems, as the core does.
+    # T is long enough that the plant cannot finish (and take its services with it) between
+    # the 200th state and the pause (T = 1 s raced it in CI: 800 steps take ~0.4 s)
+    T, U1, U2 = 6.0, 17.447, 6.453
     with Probe(ros_domain) as probe:
         states = probe.subscribe(Float64MultiArray, 'state', DEEP)
         with plant(ros_domain, tmp_path, mode='lockstep', duration=T,
