@@ -19,7 +19,8 @@ from aeroservo_sim.nodes import qos
 from aeroservo_sim.nodes.rosutil import make_array, set_step_tag, step_tag
 from aeroservo_sim.simulate import simulate
 from ros_harness import Probe, ros_domain, wait_for  # noqa: F401
-from test_nodes import G, controller, gain_file, plant, statuses  # noqa: F401
+from test_nodes import (G, controller, gain_file, plant, quiet,  # noqa: F401
+                        statuses)
 
 BEST_EFFORT_DEEP = QoSProfile(depth=100000, reliability=ReliabilityPolicy.BEST_EFFORT)
 LAST_CPU = str(max(os.sched_getaffinity(0)))
@@ -50,6 +51,7 @@ def test_best_effort_pinned_lockstep_reproduces_offline(ros_domain, tmp_path, co
             assert wait_for(lambda: probe.node.count_subscribers('/state') >= 1, 5.0)
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+            quiet(states)       # the probe may still be taking the backlog
         assert p.returncode == 0, p.logs()
     assert f'scheduling: CPUs [{LAST_CPU}]' in p.logs()
     assert f'scheduling: CPUs [{LAST_CPU}]' in c.logs()
@@ -118,6 +120,7 @@ def test_lost_requests_are_resent_and_duplicates_ignored(ros_domain, tmp_path, c
             assert wait_for(lambda: law.pub.get_subscription_count() >= 1, 10.0)
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs()
+            quiet(states)       # the probe may still be taking the backlog
         assert p.returncode == 0, p.logs()
         last = statuses(status)[-1]
     offline = _offline(conner, T)

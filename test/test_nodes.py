@@ -64,6 +64,7 @@ def test_lockstep_gain_loop_reproduces_offline(ros_domain, tmp_path, conner, gai
                 '/state') >= 1, 5.0)
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+            quiet(states)       # the probe may still be taking the backlog
         assert p.returncode == 0, p.logs()
     offline = simulate(conner, 17.447, T, 1e-3, initial={'alpha': 0.01},
                        controller=GainController(G))
@@ -120,6 +121,7 @@ def test_airspeed_change_at_run_time(ros_domain, tmp_path, conner):
             assert probe.get_parameters('/plant_node', ['speed'])['speed'] == U2
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs()
+            quiet(states)       # the probe may still be taking the backlog
     db = RuntimeDatabase(conner, 1e-3, speeds=[U1, U2])
     sim = Simulator(db, U1, 'event')
     sim.reset(initial_state(conner, sim.sub.states, {'alpha': 0.01}))
@@ -292,6 +294,7 @@ def test_lockstep_flutter_suppression_over_topics_matches_offline(ros_domain, tm
             assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+            quiet(states)       # the probe may still be taking the backlog
         assert p.returncode == 0, p.logs()
     offline = simulate(model, 26.0, T, 1e-3, initial={'alpha': 0.01},
                        controller=load_controller(lqg, 4, 1, 1e-3))
@@ -333,6 +336,7 @@ def test_user_class_controller_and_disturbance_node(ros_domain, tmp_path, conner
             time.sleep(1.0)
             probe.call(SetBool, '/plant_node/pause', SetBool.Request(data=False))
             assert wait_for(lambda: not p.alive, 60.0), p.logs() + c.logs()
+            quiet(states)       # the probe may still be taking the backlog
         assert 'user_law:PitchDamper' in c.logs()
     assert len(gusts) > 100
     # every gust sample is the core's 1-cosine gust at some sim time. Which sim times arrive
