@@ -83,6 +83,41 @@ def lockstep_bag(tmp_path_factory):
     return out, last, tmp
 
 
+_SEGMENT_SIZE = """
+import glob, os, rclpy
+from std_msgs.msg import Int32
+rclpy.init()
+node = rclpy.create_node('shm_probe')
+node.create_publisher(Int32, 'shm_probe', 1).publish(Int32(data=1))
+mine = {line.split()[-1] for line in open('/proc/self/maps')    # fastrtps_*: Fast DDS 2
+        if line.split()[-1].startswith(('/dev/shm/fastdds_', '/dev/shm/fastrtps_'))
+        and '_port' not in line}
+print(max((os.stat(p).st_size for p in mine if os.path.exists(p)), default=0))
+"""
+
+
+def test_the_recorders_fastdds_profile_is_read_by_this_fast_dds(ros_domain):
+    # Fast DDS 2 (Jazzy) reads its profile from FASTRTPS_DEFAULT_PROFILES_FILE only, Fast DDS 3
+    # (Kilted) from FASTDDS_DEFAULT_PROFILES_FILE: a profile under the other name is ignored
+    # without a word, and every node keeps the default 512 kB shared-memory segment (Jazzy
+    # lost 121 /clock and 36 /region samples of a loaded 10 s lockstep recording that way).
+    # A process given fastdds_environment() maps the profile's 16 MiB segment.
+    from aeroservo_sim.nodes.recorder_node import fastdds_environment
+    base = {k: v for k, v in os.environ.items() if not k.endswith('DEFAULT_PROFILES_FILE')}
+    base.update(ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+
+    def segment(env):
+        out = subprocess.run([sys.executable, '-c', _SEGMENT_SIZE], env=env, timeout=60,
+                             capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        assert 'XMLPARSER' not in out.stderr and 'deprecated' not in out.stderr, out.stderr
+        return int(out.stdout.split()[-1])
+    profile = fastdds_environment()
+    assert len(profile) == 1, profile
+    assert segment({**base, **profile}) >= 16 * 2**20
+    assert 0 < segment(base) < 16 * 2**20          # the default: what the check tells apart
+
+
 def test_recorded_lockstep_run_equals_offline_simulation(lockstep_bag):
     from aeroservo_sim.bag import read_bag
     from aeroservo_sim.model import load_model

@@ -201,15 +201,17 @@ def test_realtime_overrun_policy_after_a_stall(ros_domain, tmp_path, policy, tim
     s = statuses(status)[-1]
     stall = s['missed_wakeups'] - before['missed_wakeups']
     assert stall >= 60, s                      # the wake-ups the stall took
-    # every period since the first wake-up has its step, or is counted missed
-    # (a status sent before the first wake-up has nothing to count yet). The stepping thread
+    # every period since the first wake-up has its step, is counted missed, or passed before
+    # the activation (the stepping thread starts with the configuration, paused; a loaded
+    # machine can take a few periods to activate) (a status sent before the first wake-up has
+    # nothing to count yet). The stepping thread
     # knows the deadline each wake-up serves: exact. An rclpy timer's wake-ups are placed by
     # their time, and two that a loaded executor runs back to back can fall in one period
     # (the second owes nothing): then a few steps fewer, never more
     for st in statuses(status):
         if st['steps'] == 0:
             continue
-        owed = st['periods'] + 1 + st['missed_wakeups']
+        owed = st['periods'] + 1 + st['missed_wakeups'] - st['paused_periods']
         if timing == 'thread':
             assert st['steps'] + st['missed'] == owed, st
         else:

@@ -138,6 +138,7 @@ def test_catch_up_drops_what_exceeds_its_limit_and_pauses_owe_nothing():
     assert steps[50] == 10 and sched.missed == 30 + 1 - 10
     sched, steps = _schedule(_phase_locked(200), 'catch_up', paused=set(range(20, 60)))
     assert sum(steps) == 160 and sched.missed == 0 and steps[60] == 1
+    assert sched.paused == 40 and sched.steps + sched.missed + sched.paused == 200
     with pytest.raises(ValueError, match='overrun policy'):
         StepSchedule(T, 'queue')
 

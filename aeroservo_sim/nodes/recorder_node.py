@@ -406,12 +406,35 @@ def fastdds_environment():
     Returns
     -------
     dict
-        ``{'FASTDDS_DEFAULT_PROFILES_FILE': path}``, or ``{}`` if not applicable (a profile of
-        the user's, another RMW, ``$AEROSERVO_RECORDER_SHM=0``).
+        ``{variable: path}`` (:func:`profiles_variable`), or ``{}`` if not applicable (a
+        profile of the user's, another RMW, ``$AEROSERVO_RECORDER_SHM=0``).
     """
     env = dict(os.environ)
     path = _use_big_shm_buffers(env)
-    return {'FASTDDS_DEFAULT_PROFILES_FILE': path} if path else {}
+    return {profiles_variable(): path} if path else {}
+
+
+#: Where Fast DDS 3 (Kilted and later) and Fast DDS 2 (Jazzy, Humble) read an XML profile.
+PROFILES_VARIABLES = ('FASTDDS_DEFAULT_PROFILES_FILE', 'FASTRTPS_DEFAULT_PROFILES_FILE')
+
+
+def profiles_variable(environ=os.environ):
+    """The environment variable that this installation's Fast DDS reads its XML profiles from.
+
+    Fast DDS 2.x (Jazzy: ``ros-fastrtps`` 2.14) reads only ``FASTRTPS_DEFAULT_PROFILES_FILE``
+    and ignores the other; 3.x (Kilted: ``ros-fastdds`` 3.2) reads
+    ``FASTDDS_DEFAULT_PROFILES_FILE`` and warns on every node's start about the old name.
+    By the installed wheel, else by ``$ROS_DISTRO`` (a ROS install from source or packages).
+    """
+    from importlib import metadata
+    new, old = PROFILES_VARIABLES
+    for name, variable in (('ros-fastdds', new), ('ros-fastrtps', old)):
+        try:
+            metadata.version(name)
+            return variable
+        except metadata.PackageNotFoundError:
+            continue
+    return old if environ.get('ROS_DISTRO', '') in ('humble', 'iron', 'jazzy') else new
 
 
 def _use_big_shm_buffers(environ=os.environ):
@@ -419,8 +442,7 @@ def _use_big_shm_buffers(environ=os.environ):
     the user has a profile of their own, another RMW is chosen, or ``$AEROSERVO_RECORDER_SHM``
     is 0.
     """
-    if environ.get(SHM_ENV, '1') == '0' or environ.get('FASTDDS_DEFAULT_PROFILES_FILE') \
-            or environ.get('FASTRTPS_DEFAULT_PROFILES_FILE') \
+    if environ.get(SHM_ENV, '1') == '0' or any(environ.get(v) for v in PROFILES_VARIABLES) \
             or not environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith(
                 'rmw_fastrtps'):
         return None
@@ -435,7 +457,7 @@ def _use_big_shm_buffers(environ=os.environ):
         with open(tmp, 'w') as f:
             f.write(_FASTDDS_PROFILE)
         os.replace(tmp, path)
-    environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
+    environ[profiles_variable(environ)] = path
     return path
 
 

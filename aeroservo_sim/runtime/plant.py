@@ -321,7 +321,7 @@ class PlantCore:
                 # realtime: periods whose step never ran, steps run late (overrun_policy), and
                 # wake-ups that never came (what an rcl timer would have missed)
                 'missed': self.schedule.missed, 'caught_up': self.schedule.caught_up,
-                'missed_wakeups': jitter.missed,
+                'missed_wakeups': jitter.missed, 'paused_periods': self.schedule.paused,
                 # realtime: age [steps] of the command applied (step - its tag; None: none,
                 # untagged or stale), the largest and mean since the previous status
                 'foreign_publishers': self.foreign_publishers,

@@ -75,6 +75,13 @@ class StepSchedule:
         """Periods whose step never ran."""
         return max(0, self.elapsed - self.steps)
 
+    @property
+    def paused(self):
+        """Periods that passed while not running (paused, or before the activation): they owe
+        no step, so every period since the first wake-up is stepped, missed or paused.
+        """
+        return self.done - self.elapsed
+
     def due(self, now, running=True, index=None):
         """Steps to run at wall time ``now`` [s] (0 while not ``running``).
 
