@@ -57,6 +57,9 @@ from .spin import ends_quietly, run_node
 __all__ = ['PlantNode', 'main']
 
 _FREERUN_BATCH = 200
+#: Wall time [s] a bounded run's end waits at most for its reliable readers to acknowledge the
+#: last messages (a loaded recorder can be a second or more behind; 2 s was once too short).
+FLUSH_LIMIT_S = 5.0
 
 
 class PlantNode(LifecycleNode):
@@ -423,7 +426,7 @@ class PlantNode(LifecycleNode):
         """
         if self.cfg.duration <= 0:
             return
-        self._flush(deadline=time.monotonic() + 2.0)
+        self._flush(deadline=time.monotonic() + FLUSH_LIMIT_S)
         self.exit_code = code
         self.context.try_shutdown()         # ends the spin: the process exits with code
 
@@ -433,8 +436,8 @@ class PlantNode(LifecycleNode):
         A reader that lags (a recorder, a probe on a loaded machine) would otherwise lose the
         last steps' sensors and state with the writer; the status alone is not enough.
         """
-        for pub in (self.pub_status, self.pub_sensors, self.pub_params, self.pub_region,
-                    self.pub_state):
+        for pub in (self.pub_status, self.pub_clock, self.pub_sensors, self.pub_params,
+                    self.pub_region, self.pub_state):
             if pub is None or pub.get_subscription_count() == 0:
                 continue
             remaining = max(deadline - time.monotonic(), 0.0)

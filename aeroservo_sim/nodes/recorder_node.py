@@ -70,9 +70,10 @@ CHECKPOINT = 0.5
 #: Environment variable: set to 0 to keep Fast DDS's default shared-memory buffers.
 SHM_ENV = 'AEROSERVO_RECORDER_SHM'
 
-# Fast DDS profile of the recorder process only: the default shared-memory port of a
-# participant queues 512 messages; a recorder starved of CPU for a few tens of ms (2 cores,
-# plant and controller each busy with the lockstep ping-pong) overflows it, and the plant's
+# Fast DDS profile of a recorded graph's processes (fastdds_environment): the default
+# shared-memory port of a participant queues 512 messages; a recorder starved of CPU for a
+# few tens of ms (2 cores, plant and controller each busy with the lockstep ping-pong)
+# overflows it, and the plant's
 # keep-last-1 writers cannot resend what was dropped: measured 555 of 5000 steps lost on every
 # topic in a 5 s lockstep run, none with this profile.
 _FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
@@ -93,8 +94,30 @@ _FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
       <useBuiltinTransports>true</useBuiltinTransports>
     </rtps>
   </participant>
+  <data_writer profile_name="aeroservo_writer" is_default_profile="true">
+    <times>
+      <{heartbeat}><sec>0</sec><nanosec>{heartbeat_ns}</nanosec></{heartbeat}>
+    </times>
+  </data_writer>
 </profiles>
 """
+
+#: Heartbeat period [s] of every reliable writer in a recorded graph (Fast DDS: 3 s). A reader
+#: acknowledges, and asks again for what it lost, when a heartbeat comes: with 3 s, a sample
+#: that a loaded recorder dropped had left the writer's 1000-step history before it was asked
+#: for, and the plant's wait for the last acknowledgements before it exits (2 s) ran out
+#: before any came (seen: the last 40 steps of /clock, /region and /nonlinear_parameters of a
+#: loaded 3 s lockstep recording lost).
+HEARTBEAT_PERIOD = 0.05
+
+
+def fastdds_profile(variable):
+    """The profile's XML for the Fast DDS that reads ``variable`` (its tag names differ: 2.x
+    ``heartbeatPeriod``, 3.x ``heartbeat_period``; an unknown tag voids the whole profile).
+    """
+    tag = 'heartbeatPeriod' if variable == PROFILES_VARIABLES[1] else 'heartbeat_period'
+    return _FASTDDS_PROFILE.replace('{heartbeat}', tag).replace(
+        '{heartbeat_ns}', str(int(HEARTBEAT_PERIOD * 1e9)))
 
 _TYPES = {
     Float64MultiArray: 'std_msgs/msg/Float64MultiArray',
@@ -438,26 +461,30 @@ def profiles_variable(environ=os.environ):
 
 
 def _use_big_shm_buffers(environ=os.environ):
-    """Point Fast DDS at :data:`_FASTDDS_PROFILE` for this process (before rclpy.init), unless
+    """Point Fast DDS at :func:`fastdds_profile` for this process (before rclpy.init), unless
     the user has a profile of their own, another RMW is chosen, or ``$AEROSERVO_RECORDER_SHM``
-    is 0.
+    is 0. One file per Fast DDS major version: a Jazzy and a Kilted node can share a graph.
     """
     if environ.get(SHM_ENV, '1') == '0' or any(environ.get(v) for v in PROFILES_VARIABLES) \
             or not environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp').startswith(
                 'rmw_fastrtps'):
         return None
-    path = os.path.join(tempfile.gettempdir(), f'aeroservo_recorder_fastdds_{os.getuid()}.xml')
+    variable = profiles_variable(environ)
+    profile = fastdds_profile(variable)
+    major = 2 if variable == PROFILES_VARIABLES[1] else 3
+    path = os.path.join(tempfile.gettempdir(),
+                        f'aeroservo_recorder_fastdds{major}_{os.getuid()}.xml')
     try:
         with open(path) as f:
             current = f.read()
     except OSError:
         current = None
-    if current != _FASTDDS_PROFILE:
+    if current != profile:
         tmp = f'{path}.{os.getpid()}.tmp'
         with open(tmp, 'w') as f:
-            f.write(_FASTDDS_PROFILE)
+            f.write(profile)
         os.replace(tmp, path)
-    environ[profiles_variable(environ)] = path
+    environ[variable] = path
     return path
 
 
