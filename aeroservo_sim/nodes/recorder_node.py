@@ -73,9 +73,8 @@ SHM_ENV = 'AEROSERVO_RECORDER_SHM'
 # Fast DDS profile of a recorded graph's processes (fastdds_environment): the default
 # shared-memory port of a participant queues 512 messages; a recorder starved of CPU for a
 # few tens of ms (2 cores, plant and controller each busy with the lockstep ping-pong)
-# overflows it, and the plant's
-# keep-last-1 writers cannot resend what was dropped: measured 555 of 5000 steps lost on every
-# topic in a 5 s lockstep run, none with this profile.
+# overflows it, and the plant's keep-last-1 writers cannot resend what was dropped: measured
+# 555 of 5000 steps lost on every topic in a 5 s lockstep run, none with this profile.
 _FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com">
   <transport_descriptors>
@@ -434,7 +433,7 @@ def fastdds_environment():
     """
     env = dict(os.environ)
     path = _use_big_shm_buffers(env)
-    return {profiles_variable(): path} if path else {}
+    return {profiles_variable(env): path} if path else {}
 
 
 #: Where Fast DDS 3 (Kilted and later) and Fast DDS 2 (Jazzy, Humble) read an XML profile.
