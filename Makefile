@@ -28,7 +28,7 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 test: lint
-	$(BIN)/python -m pytest -q test $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -rs test $(PYTEST_ARGS)
 
 demo: $(STAMP)
 	$(BIN)/aeroservo-sim demo --case $(or $(CASE),conner) --duration $(or $(DURATION),10)

@@ -360,9 +360,11 @@ def _phase_age(sts, start, stop):
 
 def test_realtime_loop_delay_sets_the_flutter_boundary(hil, domain, tmp_path):
     # The LQG law of examples/design_flutter_suppression.py at 26 m/s, above the open-loop
-    # flutter speed (23.8 m/s). Over a 1 ms link (each way) the loop delay is ~3 steps and the
-    # analysis says stable (boundary 31.1 m/s); over a 4.5 ms link it is ~10 steps and the
-    # analysis says unstable at every speed (a ~46 Hz controller mode). One run: the link
+    # flutter speed (23.8 m/s). The analysis (closed_loop_eigenvalues, linear airfoil) at
+    # 26 m/s: stable with a loop delay of up to 6 steps, unstable from 7 on (a ~50 Hz
+    # controller mode). Over a 1 ms link (each way) the loop delay is ~3 steps (the round trip
+    # and under a step of processing: DDS, emulator, control law) and stable (boundary
+    # 31.1 m/s); over a 4.5 ms link it is ~10 and unstable at every speed. One run: the link
     # slows down mid-run, as a real one may.
     from aeroservo_sim.closedloop import closed_loop_eigenvalues
     from aeroservo_sim.controllers import load_controller
@@ -370,6 +372,14 @@ def test_realtime_loop_delay_sets_the_flutter_boundary(hil, domain, tmp_path):
     U, slow_at = 26.0, 2.5
     fast, slow = 0.001, 0.0045                 # one-way delays [s]
     model_file = _linear_actuated(tmp_path)
+    model = load_model(model_file)
+    law = load_controller(LQG, len(model.outputs), len(model.inputs), DT)
+
+    def root(d):
+        z = closed_loop_eigenvalues(model, U, DT, law, delay_steps=d)
+        z = z[np.argmax(np.abs(z))]
+        return np.log(np.abs(z)) / DT, abs(np.angle(z)) / (2 * np.pi * DT)
+
     with HilBench(seed=3) as bench:
         bench.impair(delay=fast)
         mon = bench.monitor('plant', domain, tmp_path, arrays=['sensors'],
@@ -385,25 +395,46 @@ def test_realtime_loop_delay_sets_the_flutter_boundary(hil, domain, tmp_path):
 
         def steps():
             return mon.last().get('steps')
+
+        def running():
+            return mon.last()['state'] == 'running'
         # commands applied (the loop is closed), then the fast stretch
         assert wait_progress(steps, lambda: mon.last().get('command_age') is not None,
                              STALL), p.logs() + c.logs()
-        assert wait_progress(steps, lambda: mon.last()['sim_time'] >= slow_at, STALL)
+        assert wait_progress(steps, lambda: mon.last()['sim_time'] >= slow_at or not running(),
+                             STALL)
+        fast_end = mon.last()['sim_time']
+        age_fast, max_fast = _phase_age(mon.status, 0.3, fast_end)
+        link = bench.stats()
+        if root(round(age_fast) + 2)[0] >= 0:
+            # the machine's own lag (DDS, Python, scheduling) puts the fast loop within 2
+            # steps of the limit, where a loaded loop's jitter decides, not its median (docs/
+            # hil_across_hosts.md): not a fault of this code, and the comparison with a
+            # constant-delay analysis is void (seen once on a CI machine: 7.4 steps, 2-3 here)
+            mon.stop()
+            pytest.skip(f'this machine is too slow for the experiment: its loop delay over '
+                        f'a {1e3 * fast:g} ms link is {age_fast:.1f} steps (the round trip: '
+                        f'{2 * fast / DT:g}; the emulated link lagged '
+                        f'{1e3 * link["mean_lag_s"]:.2f} ms on average), within 2 steps of '
+                        f'the analysis\' limit at {U} m/s (unstable from 7 steps on)')
+        assert running(), (mon.last(), p.logs())      # the stable loop ran on
         bench.impair(delay=slow)
         switched = mon.last()['sim_time']
         # unstable: the plant diverges and stops (offline with the same delay: in 3 s)
-        assert wait_progress(steps, lambda: mon.last()['state'] != 'running' or
+        assert wait_progress(steps, lambda: not running() or
                              mon.last()['sim_time'] > switched + 10.0, STALL)
         mon.stop()
         sts = mon.status
     end = sts[-1]
     assert end['state'] == 'diverged', (end, p.logs())
-    # the measured loop delays: a round trip over the link and at most a few steps of
-    # processing (DDS, emulator, control law) on top
+    # the measured loop delays: never shorter than the link's round trip, and the slow
+    # link's longer round trip is added whole (the machine's own lag is there in both)
     age_fast, max_fast = _phase_age(sts, 0.3, switched)
     age_slow, _ = _phase_age(sts, switched + 0.2, end['sim_time'])
     for age, one_way in ((age_fast, fast), (age_slow, slow)):
-        assert 2 * one_way / DT - 0.5 <= age <= 2 * one_way / DT + 4, (age, one_way)
+        assert age >= 2 * one_way / DT - 0.5, (age, one_way, link)
+    assert age_slow - age_fast == pytest.approx(2 * (slow - fast) / DT, abs=2.5), \
+        (age_fast, age_slow, link)
     d_fast, d_slow = round(age_fast), round(age_slow)
     # what the analysis predicts for those delays: the user's command line gives the
     # boundary (the slow loop has none: unstable at every speed) ...
@@ -412,13 +443,6 @@ def test_realtime_loop_delay_sets_the_flutter_boundary(hil, domain, tmp_path):
     assert rows[d_slow]['unstable_at_lowest_speed'], rows
     # ... and the least-damped closed-loop root at U: stable with the fast loop's delay,
     # unstable with the slow one's
-    model = load_model(model_file)
-    law = load_controller(LQG, len(model.outputs), len(model.inputs), DT)
-
-    def root(d):
-        z = closed_loop_eigenvalues(model, U, DT, law, delay_steps=d)
-        z = z[np.argmax(np.abs(z))]
-        return np.log(np.abs(z)) / DT, abs(np.angle(z)) / (2 * np.pi * DT)
     sigma_a, f_a = root(d_fast)
     sigma_b, f_b = root(d_slow)
     assert sigma_a < 0 < sigma_b, (sigma_a, sigma_b)

@@ -100,19 +100,32 @@ def test_airspeed_change_at_run_time(ros_domain, tmp_path, conner):
 
 
 def test_reset_pause_and_single_step(ros_domain, tmp_path, conner):
-    with Probe(ros_domain) as probe:
-        states = probe.subscribe(Float64MultiArray, 'state', DEEP)
+    # the freerun /state flood goes to a participant of its own: in the participant that
+    # calls the services, it filled the shared-memory port under load and the answers to
+    # pause were lost with it, one resend after another for 20 s (1 run in 3 with 4 CPU hogs)
+    with Probe(ros_domain) as probe, Probe(ros_domain, 'state_watcher') as watcher:
+        states = watcher.subscribe(Float64MultiArray, 'state', DEEP)
         # backend numpy: the reference arithmetic over ROS too (the other tests run 'auto')
         with plant(ros_domain, tmp_path, mode='freerun', start_paused='true',
                    backend='numpy') as p:
-            assert probe.wait_for_publishers('/state', timeout=20.0), p.logs()
+            assert watcher.wait_for_publishers('/state', timeout=20.0), p.logs()
+            # the plant writes /state only to readers it has matched, and nothing in the
+            # watcher's participant tells when that is: step until a state comes, then
+            # start over from the initial state
+            assert wait_for(lambda: probe.call(Trigger, '/plant_node/step').success and states,
+                            20.0, 0.2), p.logs()
+            quiet(states)
+            assert probe.call(Trigger, '/plant_node/reset').success
+            n = len(states)
             for _ in range(3):
                 r = probe.call(Trigger, '/plant_node/step')
                 assert r.success, r.message
             assert r.message.startswith('step 3,')
-            assert wait_for(lambda: len(states) >= 3, 5.0)
             offline = simulate(conner, 17.447, 0.003, 1e-3, initial={'alpha': 0.01},
                                backend='numpy')
+            assert wait_for(lambda: len(states) >= n + 3 and
+                            np.array_equal(states[-1].data, offline.x[3]), 5.0), \
+                (len(states) - n, states[-1].data, offline.x[3])
             np.testing.assert_array_equal(states[-1].data, offline.x[3])
             # running, then reset: back to the initial state exactly
             probe.pause(False)
