@@ -206,7 +206,7 @@ def _stop(proc, timeout=5.0):
 
 
 def measure_bare_pingpong(duration=10.0, n_out=8, n_in=1, qos='reliable', executor='events',
-                          warmup=0.5, resend_after=0.05, connect_timeout=10.0):
+                          warmup=0.5, resend_after=0.05, connect_timeout=10.0, period=None):
     """Measure lockstep round trips per second between this process and a peer process.
 
     Parameters
@@ -227,6 +227,10 @@ def measure_bare_pingpong(duration=10.0, n_out=8, n_in=1, qos='reliable', execut
         directions (``resends_startup``; ``resends_measured`` during the measurement).
     connect_timeout : float
         Maximum wait for the peer's endpoints [s].
+    period : float, optional
+        A realtime loop's period [s]: then also ``rtt_mean_periods``, the mean of
+        ``floor(rtt / period)``, the command age (in steps) of a loop with these round trips
+        and no processing.
 
     Returns
     -------
@@ -236,8 +240,11 @@ def measure_bare_pingpong(duration=10.0, n_out=8, n_in=1, qos='reliable', execut
         matched), ``peer_exit_code`` and the settings.
     """
     with reserve_domain() as domain_id:
-        return _pingpong(domain_id, duration, n_out, n_in, qos, executor, warmup, resend_after,
-                         connect_timeout)
+        out, rtt = _pingpong(domain_id, duration, n_out, n_in, qos, executor, warmup,
+                             resend_after, connect_timeout)
+    if period is not None:
+        out['rtt_mean_periods'] = float(np.mean(np.floor(np.asarray(rtt) / period)))
+    return out
 
 
 def _pingpong(domain_id, duration, n_out, n_in, qos, executor, warmup, resend_after,
@@ -303,7 +310,7 @@ def _pingpong(domain_id, duration, n_out, n_in, qos, executor, warmup, resend_af
         'resends_measured': st['resends_measured'],
         'connect_s': connect_s, 'peer_exit_code': peer_rc, 'executor': executor, 'qos': qos,
         'n_out': n_out, 'n_in': n_in, 'duration_s': duration,
-    }
+    }, rtt
 
 
 def run_peer(domain_id, n_in, qos, executor):

@@ -23,6 +23,10 @@
 ``lockstep``
     ``plant_node`` and ``controller_node`` with ``mode:=lockstep`` as two processes; steps
     per second from the plant status over a window after a warm-up.
+``loop``
+    ``plant_node`` and a gain ``controller_node`` in realtime mode with SCHED_FIFO: the loop
+    delay (the plant's ``command_age``, in steps); its baseline is a bare best-effort
+    ping-pong of the same sizes (round trip in steps, plus the step a command waits for).
 ``bare_pingpong``
     The baseline for ``lockstep``: ``bench/ros_baselines.measure_bare_pingpong`` with
     ``n_out`` = number of sensors and ``n_in`` = number of commands (one topic each way).
@@ -33,7 +37,7 @@ ping-pong runs are interleaved (``rounds``) so that both see the same machine lo
 
 Usage::
 
-    python bench/ros_plant.py [--quick] [--json] [--only realtime|lockstep]
+    python bench/ros_plant.py [--quick] [--json] [--only realtime|lockstep|loop]
 """
 import argparse
 import json
@@ -62,7 +66,7 @@ from aeroservo_sim.nodes.background import BackgroundNode  # noqa: E402
 from aeroservo_sim.runtime.domains import reserve_domain as _reserve  # noqa: E402
 
 __all__ = ['measure_realtime', 'measure_bare_timer_like_plant', 'measure_lockstep',
-           'measure_lockstep_vs_pingpong', 'run_all']
+           'measure_lockstep_vs_pingpong', 'measure_realtime_loop', 'run_all']
 
 MODEL = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')
 GAIN = [[0.0, -0.8, -0.3, 0.0]]          # as test/test_nodes.py
@@ -547,6 +551,53 @@ def measure_realtime_vs_bare(duration=60.0, rounds=1, configs=REALTIME_CONFIGS, 
     return out
 
 
+def measure_realtime_loop(duration=10.0, priority=0, warmup=1.0, status_period=0.2, log=print):
+    """The realtime closed loop's delay on this machine: plant and gain controller in
+    realtime mode (1 kHz), both with ``realtime_priority`` = ``priority``, on localhost.
+
+    The figure is the plant's ``command_age``: the steps between the sensors a command was
+    computed from and the step that applies it, 0 when the answer comes within the period
+    (the median of the per-status means over the window, and the largest age seen). Its
+    baseline, measured just before in the same run: a bare best-effort ping-pong of the same
+    message sizes, as the age a loop with those round trips and no processing would have
+    (the mean of ``floor(rtt / dt)``). The HIL test's flutter-boundary experiment needs this
+    delay plus the link's round trip to stay well under the LQG law's limit of 6 steps.
+    """
+    dt = 1e-3
+    log(f'  bare ping-pong {N_SENSORS}->{N_COMMANDS} doubles (best effort, {duration:g} s)')
+    pp = ros_baselines.measure_bare_pingpong(duration, n_out=N_SENSORS, n_in=N_COMMANDS,
+                                             qos='best_effort', executor='events', period=dt)
+    spec = os.path.join(_work_dir(), 'gain.yaml')
+    with open(spec, 'w') as f:
+        f.write(f'type: gain\nG: {GAIN}\n')
+    log(f'  plant + gain controller, realtime ({duration:g} s'
+        f'{f", SCHED_FIFO {priority}" if priority else ""})')
+    with reserve_domain() as domain_id, StatusListener(domain_id) as listener:
+        env = _env(domain_id)
+        plant = _Proc(_node_cmd('aeroservo_sim.nodes.plant_node', _plant_params(
+            'realtime', dt=dt, status_period=status_period, realtime_priority=priority)), env,
+            'loop_plant')
+        ctrl = _Proc(_node_cmd('aeroservo_sim.nodes.controller_node',
+                               {'controller': spec, 'mode': 'realtime',
+                                'realtime_priority': priority}), env, 'loop_controller')
+        try:
+            listener.wait(lambda s: s.get('command_age') is not None, 60.0, [plant, ctrl])
+            _, (t0, _), (t1, _) = _window(listener, duration, warmup, [plant, ctrl])
+        finally:
+            rc = [plant.stop(), ctrl.stop()]
+            fifo_refused = 'realtime_priority:' in _tail_of(plant) + _tail_of(ctrl)
+    window = [s for t, s in listener.samples if t0 < t <= t1]
+    means = [s['command_age_mean'] for s in window if s['command_age_mean'] is not None]
+    maxes = [s['command_age_max'] for s in window if s['command_age_max'] is not None]
+    return {'loop_delay_steps': float(np.median(means)) if means else None,
+            'loop_delay_mean_steps': float(np.mean(means)) if means else None,
+            'loop_delay_max_steps': max(maxes) if maxes else None,
+            'loop_bare_delay_steps': pp['rtt_mean_periods'],
+            'loop_bare_rtt_us': pp['rtt_us'], 'loop_statuses': len(means),
+            'loop_priority': priority, 'loop_fifo_refused': fifo_refused,
+            'loop_exit_codes': rc}
+
+
 def machine():
     import importlib.metadata as md
     out = {'cpus': os.cpu_count(), 'python': platform.python_version(),
@@ -578,6 +629,9 @@ def run_all(quick=False, only=None, log=print):
         res = measure_realtime_vs_bare(d, rounds=2 if quick else 3, log=log)
         out['realtime_rounds'] = res.pop('rounds')
         out.update(res)
+    if only in (None, 'loop'):
+        log('realtime loop delay vs bare ping-pong')
+        out.update(measure_realtime_loop(5.0 if quick else 20.0, priority=80, log=log))
     out['machine_ros']['loadavg_end'] = list(os.getloadavg())
     return out
 
@@ -586,7 +640,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--json', action='store_true')
     ap.add_argument('--quick', action='store_true')
-    ap.add_argument('--only', choices=('realtime', 'lockstep'))
+    ap.add_argument('--only', choices=('realtime', 'lockstep', 'loop'))
     ap.add_argument('--bare-timer-peer', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--sleep-loop', action='store_true', help=argparse.SUPPRESS)
     ap.add_argument('--duration', type=float, default=60.0, help=argparse.SUPPRESS)

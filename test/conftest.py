@@ -14,6 +14,19 @@ def pytest_configure(config):
     config.addinivalue_line('markers', 'numba: needs the compiled kernel (numba)')
 
 
+def pytest_sessionstart(session):
+    """Sweep the Fast DDS segments of dead processes (nodes that a test or the launcher had to
+    SIGKILL leave theirs in /dev/shm: a day of runs left 11 GB), before and after the suite.
+    """
+    from aeroservo_sim.runtime.shm import sweep_zombie_segments
+    sweep_zombie_segments()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    from aeroservo_sim.runtime.shm import sweep_zombie_segments
+    sweep_zombie_segments()
+
+
 @pytest.fixture(scope='session')
 def conner():
     """The shipped Conner freeplay model."""

@@ -46,6 +46,21 @@ def test_simulate_json_keys_out_file_and_plot(tmp_path):
     assert data['alpha'][0] == pytest.approx(0.01)
 
 
+
+def test_simulate_text_says_the_regions_growth_is_its_linear_systems():
+    # the LCO at 20 m/s ends in the freeplay region, whose linear system is unstable at that
+    # speed; the switching bounds it, so the text must not call the run unstable, only the
+    # region's linear system
+    args = ('simulate', '--model', CONNER, '--speed', '20', '--duration', '3')
+    text, js = cli(*args), cli(*args, '--json')
+    assert text.returncode == 0 and js.returncode == 0, text.stderr + js.stderr
+    out = json.loads(js.stdout)
+    assert out['regime'] == 'harmonic_lco' and out['final_region_growth_rate'] > 0, out
+    assert f'regime: {out["regime"]}' in text.stdout
+    line = next(s for s in text.stdout.splitlines() if s.startswith('regions:'))
+    assert line.endswith('(unstable as a linear system)'), line
+    assert f'final region {out["final_region"]}' in line
+
 @pytest.mark.parametrize('args, needle', [
     (['simulate', '--speed', '-3', '--duration', '1'], 'positive'),
     (['simulate', '--speed', '10', '--duration', '1', '--initial', 'theta=1'], 'theta'),

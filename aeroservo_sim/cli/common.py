@@ -12,8 +12,8 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'progress_bar', 'load_model_arg',
-           'add_model_options', 'print_json_or_table', 'print_rms', 'print_bag_summary',
-           'show_progress', 'print_outcome', 'stop_signals']
+           'add_model_options', 'print_json_or_table', 'print_rms', 'print_regions',
+           'print_bag_summary', 'show_progress', 'print_outcome', 'stop_signals']
 
 DEFAULT_MODEL = os.path.join('config', 'models', 'conner_freeplay.yaml')
 
@@ -93,6 +93,23 @@ def print_rms(rms, units):
         print(f'RMS {name}: {shown}')
 
 
+def print_regions(out):
+    """The region line of a run's summary (:func:`aeroservo_sim.analysis.region_report`
+    fields in ``out``), when the run switched regions at all.
+
+    The growth rate is the final region's linear system's: a limit cycle ends in a region
+    that is unstable by itself, and the switching bounds it, so the line says "as a linear
+    system" and leaves the run's regime to the regime line.
+    """
+    if out.get('first_switch_time') is None:
+        return
+    rate = out['final_region_growth_rate']
+    print(f'regions: first switch at {out["first_switch_time"]:.4f} s '
+          f'({out["initial_region"]} -> {out["first_switch_to"]}); final region '
+          f'{out["final_region"]}, growth rate {rate:.4g} 1/s'
+          f' ({"unstable" if rate > 0 else "stable"} as a linear system)')
+
+
 def print_bag_summary(out, info, plot=None, as_json=False):
     """The analysis of a bag (:func:`aeroservo_sim.bag.analyze_bag_report`) as text or JSON."""
     if as_json:
@@ -103,12 +120,7 @@ def print_bag_summary(out, info, plot=None, as_json=False):
           f'{out.get("model_hash") or "?"})')
     print(f'regime: {out["regime"]}  ({out["steps"]} steps, status {out["status"]}, '
           f'{out["region_switches"]} region switches)')
-    if out.get('first_switch_time') is not None:
-        rate = out['final_region_growth_rate']
-        print(f'regions: first switch at {out["first_switch_time"]:.4f} s '
-              f'({out["initial_region"]} -> {out["first_switch_to"]}); final region '
-              f'{out["final_region"]}, growth rate {rate:.4g} 1/s'
-              f' ({"unstable" if rate > 0 else "stable"})')
+    print_regions(out)
     print(f'dominant frequency: {out["frequency"]:.3f} Hz (of {out["reference"]})')
     print_rms(out['rms'], units)
     if plot:

@@ -8,7 +8,8 @@ import numpy as np
 from .. import defaults
 from ..errors import InputError
 from ..vocabulary import SWITCHING_MODES
-from .common import (add_model_options, atomic_write, check_png, load_model_arg, print_rms)
+from .common import (add_model_options, atomic_write, check_png, load_model_arg, print_regions,
+                     print_rms)
 from .validators import (airspeed, amplitude_frequency, check_run_size, gust_spec, name_value,
                          nonnegative_float, positive_float, time_step)
 
@@ -147,12 +148,7 @@ def cmd_simulate(args):
         print(json.dumps(out))
     else:
         print(f'regime: {summary.regime}  ({result.steps} steps, status {result.status})')
-        if out['first_switch_time'] is not None:
-            rate = out['final_region_growth_rate']
-            print(f'regions: first switch at {out["first_switch_time"]:.4f} s '
-                  f'({out["initial_region"]} -> {out["first_switch_to"]}); final region '
-                  f'{out["final_region"]}, growth rate {rate:.4g} 1/s'
-                  f' ({"unstable" if rate > 0 else "stable"})')
+        print_regions(out)
         print(f'dominant frequency: {summary.frequency:.3f} Hz')
         print_rms(summary.rms, {c.name: c.unit for c in model.coordinates})
     return 0
