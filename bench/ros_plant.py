@@ -26,7 +26,8 @@
 ``loop``
     ``plant_node`` and a gain ``controller_node`` in realtime mode with SCHED_FIFO: the loop
     delay (the plant's ``command_age``, in steps); its baseline is a bare best-effort
-    ping-pong of the same sizes (round trip in steps, plus the step a command waits for).
+    ping-pong of the same sizes (the mean of ``floor(rtt / dt)``: the age of a loop with
+    those round trips and no processing).
 ``bare_pingpong``
     The baseline for ``lockstep``: ``bench/ros_baselines.measure_bare_pingpong`` with
     ``n_out`` = number of sensors and ``n_in`` = number of commands (one topic each way).

@@ -14,7 +14,7 @@ def pytest_configure(config):
     config.addinivalue_line('markers', 'numba: needs the compiled kernel (numba)')
 
 
-def pytest_sessionstart(session):
+def _sweep_dead_segments():
     """Sweep the Fast DDS segments of dead processes (nodes that a test or the launcher had to
     SIGKILL leave theirs in /dev/shm: a day of runs left 11 GB), before and after the suite.
     """
@@ -22,9 +22,12 @@ def pytest_sessionstart(session):
     sweep_zombie_segments()
 
 
+def pytest_sessionstart(session):
+    _sweep_dead_segments()
+
+
 def pytest_sessionfinish(session, exitstatus):
-    from aeroservo_sim.runtime.shm import sweep_zombie_segments
-    sweep_zombie_segments()
+    _sweep_dead_segments()
 
 
 @pytest.fixture(scope='session')

@@ -46,7 +46,6 @@ def test_simulate_json_keys_out_file_and_plot(tmp_path):
     assert data['alpha'][0] == pytest.approx(0.01)
 
 
-
 def test_simulate_text_says_the_regions_growth_is_its_linear_systems():
     # the LCO at 20 m/s ends in the freeplay region, whose linear system is unstable at that
     # speed; the switching bounds it, so the text must not call the run unstable, only the
@@ -60,6 +59,7 @@ def test_simulate_text_says_the_regions_growth_is_its_linear_systems():
     line = next(s for s in text.stdout.splitlines() if s.startswith('regions:'))
     assert line.endswith('(unstable as a linear system)'), line
     assert f'final region {out["final_region"]}' in line
+
 
 @pytest.mark.parametrize('args, needle', [
     (['simulate', '--speed', '-3', '--duration', '1'], 'positive'),

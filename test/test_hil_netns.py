@@ -404,7 +404,7 @@ def test_realtime_loop_delay_sets_the_flutter_boundary(hil, domain, tmp_path):
         assert wait_progress(steps, lambda: mon.last()['sim_time'] >= slow_at or not running(),
                              STALL)
         fast_end = mon.last()['sim_time']
-        age_fast, max_fast = _phase_age(mon.status, 0.3, fast_end)
+        age_fast, _ = _phase_age(mon.status, 0.3, fast_end)
         link = bench.stats()
         if root(round(age_fast) + 2)[0] >= 0:
             # the machine's own lag (DDS, Python, scheduling) puts the fast loop within 2

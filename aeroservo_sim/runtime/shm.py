@@ -11,8 +11,8 @@ runs here left 11 GB of them in ``/dev/shm``, a ``tmpfs`` in memory.
 :func:`sweep_zombie_segments` removes the segments whose lock nobody holds, as ``fastdds shm
 clean`` does (the ``fastdds`` tool does not come with the PyPI wheels). A segment younger
 than ``min_age`` is left alone: a participant being made has its segment a moment before it
-locks it. The ports (``fastdds_port<N>``, a few kB each) are shared between live processes and
-are left alone.
+locks it. The ports (``fastdds_port<N>``, under 1 MB each, reused by number) are shared
+between live processes, most without a lock file to tell, and are left alone.
 
 Run as ``python -m aeroservo_sim.runtime.shm`` to sweep ``/dev/shm`` and print what it did.
 Nothing here imports rclpy.
