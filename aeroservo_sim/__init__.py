@@ -1,8 +1,27 @@
 """aeroservo_sim: nonlinear aeroservoelastic simulation by the discrete state-space approach.
 
-The numerical core (``model``, ``theodorsen``, ``rfa``, ``statespace``, ``flutter``,
-``discretize``, ``database``, ``switched``, ``disturbances``, ``simulate``, ``analysis``)
-imports no ROS; the ROS 2 nodes in ``aeroservo_sim.nodes`` are thin glue around it.
+The packages, bottom up (``test/test_layout.py`` enforces the order):
+
+``inputs``
+    reading what a user gives, bounded, with errors that name the file and field;
+``aero``
+    unsteady aerodynamics: Theodorsen, doublet lattice, splines, rational approximations;
+``model``
+    the model file, each region's state space, its discretization and the run-time database;
+``engine``
+    one step of the switched system, its compiled twin, the simulator, laws and disturbances;
+``analysis``
+    flutter, closed loop, trim, the response's regime, sweeps and figures;
+``importers`` and ``study``
+    other codes' decks turned into models; thousands of cases on Dask;
+``runtime``, ``bags``, ``nodes``, ``graph``
+    the ROS side: protocol logic without ROS, the bags read back, the rclpy nodes, the
+    node graph as processes;
+``cli``
+    the ``aeroservo-sim`` verbs.
+
+``vocabulary`` (the named choices) and ``defaults`` (the run defaults) are shared by all.
+Everything below ``runtime`` imports no ROS; the nodes are thin glue around it.
 
 References
 ----------

@@ -17,12 +17,13 @@ MODES = ('realtime', 'lockstep', 'freerun')
 #: located inside the step (``event``).
 SWITCHING_MODES = ('step', 'event')
 
-#: The arithmetic of a step: ``numpy`` (the reference, :class:`~aeroservo_sim.switched.
-#: SwitchedSystem`), ``compiled`` (the numba kernel of :mod:`aeroservo_sim.kernels`), ``auto``
+#: The arithmetic of a step: ``numpy`` (the reference,
+#: :class:`~aeroservo_sim.engine.switched.SwitchedSystem`), ``compiled`` (the numba kernel of
+#: :mod:`aeroservo_sim.engine.kernels`), ``auto``
 #: (compiled where numba is importable and the scheme is ``switch``, else numpy).
 BACKENDS = ('auto', 'numpy', 'compiled')
 
-#: How :func:`aeroservo_sim.kernels.run_many` spreads a batch of cases.
+#: How :func:`aeroservo_sim.engine.kernels.run_many` spreads a batch of cases.
 BATCH_BACKENDS = ('threads', 'processes', 'serial')
 
 #: Lockstep QoS reliability of the per-step topics.
@@ -33,11 +34,11 @@ RELIABILITIES = ('reliable', 'best_effort')
 RUN_STATES = ('running', 'paused', 'finished', 'diverged', 'stopped', 'timeout')
 
 #: Plant states after which the run is over: ``finished`` (reached its duration),
-#: ``diverged`` (the divergence test of :mod:`aeroservo_sim.regions`), ``stopped`` (stepping
+#: ``diverged`` (the divergence test of :mod:`aeroservo_sim.model.regions`), ``stopped`` (stepping
 #: stopped for another reason), ``timeout`` (lockstep: the controller never answered).
 END_STATES = ('finished', 'diverged', 'stopped', 'timeout')
 
-#: The status of an offline run (:class:`~aeroservo_sim.simulate.SimulationResult.status`).
+#: The status of an offline run (:class:`~aeroservo_sim.engine.simulate.SimulationResult.status`).
 RUN_STATUS = ('ok', 'diverged')
 
 #: Prefix of this package's keys in a rosbag2 ``custom_data``.

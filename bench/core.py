@@ -20,12 +20,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from aeroservo_sim import kernels  # noqa: E402
-from aeroservo_sim.database import RuntimeDatabase, SubSystems  # noqa: E402
-from aeroservo_sim.discretize import zoh  # noqa: E402
-from aeroservo_sim.model import load_model  # noqa: E402
-from aeroservo_sim.simulate import input_rows, one_cycle_flap  # noqa: E402
-from aeroservo_sim.switched import SwitchedSystem  # noqa: E402
+from aeroservo_sim.engine import kernels  # noqa: E402
+from aeroservo_sim.model.database import RuntimeDatabase, SubSystems  # noqa: E402
+from aeroservo_sim.model.discretize import zoh  # noqa: E402
+from aeroservo_sim.model.schema import load_model  # noqa: E402
+from aeroservo_sim.engine.simulate import input_rows, one_cycle_flap  # noqa: E402
+from aeroservo_sim.engine.switched import SwitchedSystem  # noqa: E402
 
 MODEL = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')
 SPEED = 17.447
@@ -109,7 +109,7 @@ def numpy_steps_per_s(repeat=1, switching='event'):
             x, r = eng.step(x, U[k], r)
         return x
     wall, _ = _best(go, repeat)
-    from aeroservo_sim.simulate import simulate
+    from aeroservo_sim.engine.simulate import simulate
     db = _setup((SPEED,))[1]
     dist = [one_cycle_flap(m, AMPLITUDE, FREQUENCY)]
     wall_sim, _ = _best(lambda: simulate(m, SPEED, DURATION, DT, disturbances=dist,
@@ -120,11 +120,11 @@ def numpy_steps_per_s(repeat=1, switching='event'):
 
 def _solve_ivp_run(sub, x0, U, method='DOP853', rtol=1e-8, atol=1e-10):
     """Independent baseline: solve_ivp of dx/dt = A_r x + B_r u + c_r with u held per step
-    (:func:`aeroservo_sim.reference.reference_solution`: restarted where the held input
+    (:func:`aeroservo_sim.analysis.reference.reference_solution`: restarted where the held input
     changes and at every region boundary). Returns the states on the dt grid and the number
     of events.
     """
-    from aeroservo_sim.reference import reference_solution
+    from aeroservo_sim.analysis.reference import reference_solution
     t_grid = np.arange(U.shape[0] + 1) * sub.dt
     return reference_solution(sub, x0, t_grid, u=U, rtol=rtol, atol=atol, method=method)
 

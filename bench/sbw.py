@@ -19,8 +19,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from aeroservo_sim.database import RuntimeDatabase  # noqa: E402
-from aeroservo_sim.model import load_model  # noqa: E402
+from aeroservo_sim.model.database import RuntimeDatabase  # noqa: E402
+from aeroservo_sim.model.schema import load_model  # noqa: E402
 
 DECK = os.path.join(ROOT, 'test', 'data', 'zaero_nlfltr', 'case2_strut_braced_wing',
                     'strutwing.inp')
@@ -82,7 +82,7 @@ def gemv_limit(n, steps=20000):
     """The machine's matrix-vector limit at size n: a compiled loop of BLAS gemv (numba's
     np.dot on a C-contiguous n x n matrix), and numpy's ``A @ x`` in a Python loop.
     """
-    from aeroservo_sim import kernels
+    from aeroservo_sim.engine import kernels
     rng = np.random.default_rng(0)
     A = np.ascontiguousarray(rng.normal(size=(n, n)) / (2 * np.sqrt(n)))
     x = rng.normal(size=n)
@@ -110,17 +110,17 @@ def stepping(model_path=MODEL, speed=SPEED, duration=10.0, trim='-1g'):
     """Compiled (kernels.run, a whole run in one call) and numpy (Python loop of
     SwitchedSystem steps) steps per second, and the gemv limit of the same size.
     """
-    from aeroservo_sim import kernels
-    from aeroservo_sim.disturbances import OneMinusCosineGust
-    from aeroservo_sim.simulate import Simulator, input_rows
-    from aeroservo_sim.switched import SwitchedSystem
+    from aeroservo_sim.engine import kernels
+    from aeroservo_sim.engine.disturbances import OneMinusCosineGust
+    from aeroservo_sim.engine.simulate import Simulator, input_rows
+    from aeroservo_sim.engine.switched import SwitchedSystem
     model = load_model(model_path)
     db = RuntimeDatabase(model, DT, speeds=[speed])
     sim = Simulator(db, speed, 'event', backend='numpy')
     dist = []
     x0 = np.zeros(sim.sub.n_states)
     if model.trim and trim:
-        from aeroservo_sim.trim import free_trim, trim_case
+        from aeroservo_sim.analysis.trim import free_trim, trim_case
         t = free_trim(model, speed, trim_case(model, trim)['load_factor'])
         sim.apply_static_load(t.load)
         x0[:model.n] = t.xi

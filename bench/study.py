@@ -84,7 +84,7 @@ def run_sweep(spec):
     """response_sweep over the same airspeeds, once per freeplay value (its compiled path,
     numba threads on every core), in this process.
     """
-    from aeroservo_sim.sweep import response_sweep
+    from aeroservo_sim.analysis.sweep import response_sweep
     deltas = spec.variables['delta0'].values
     speeds = [r * spec.reference_speed for r in spec.variables['speed_ratio'].values]
     response_sweep(spec.model, speeds[:2], 1.0, spec.dt, 0.35, 3.0)        # warm

@@ -11,9 +11,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from aeroservo_sim.plots import _plt, save  # noqa: E402
-from aeroservo_sim.model import load_model  # noqa: E402
-from aeroservo_sim.sweep import response_sweep  # noqa: E402
+from aeroservo_sim.analysis.plots import _plt, save  # noqa: E402
+from aeroservo_sim.model.schema import load_model  # noqa: E402
+from aeroservo_sim.analysis.sweep import response_sweep  # noqa: E402
 
 MODEL = os.path.join(ROOT, 'config', 'models', 'conner_actuated.yaml')
 CTRL = os.path.join(ROOT, 'config', 'controllers', 'flutter_suppression.yaml')

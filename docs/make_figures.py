@@ -12,11 +12,11 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from aeroservo_sim.disturbances import OneMinusCosineGust  # noqa: E402
-from aeroservo_sim.model import load_model  # noqa: E402
-from aeroservo_sim.plots import save, time_history_figure, _plt  # noqa: E402
-from aeroservo_sim.reference import convergence_study, observed_order  # noqa: E402
-from aeroservo_sim.simulate import one_cycle_flap, simulate  # noqa: E402
+from aeroservo_sim.engine.disturbances import OneMinusCosineGust  # noqa: E402
+from aeroservo_sim.model.schema import load_model  # noqa: E402
+from aeroservo_sim.analysis.plots import save, time_history_figure, _plt  # noqa: E402
+from aeroservo_sim.analysis.reference import convergence_study, observed_order  # noqa: E402
+from aeroservo_sim.engine.simulate import one_cycle_flap, simulate  # noqa: E402
 
 FIG = os.path.join(ROOT, 'docs', 'figures')
 CONNER = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')

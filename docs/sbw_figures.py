@@ -10,9 +10,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from aeroservo_sim.flutter import flutter_analysis  # noqa: E402
-from aeroservo_sim.model import load_model  # noqa: E402
-from aeroservo_sim.plots import _plt, save  # noqa: E402
+from aeroservo_sim.analysis.flutter import flutter_analysis  # noqa: E402
+from aeroservo_sim.model.schema import load_model  # noqa: E402
+from aeroservo_sim.analysis.plots import _plt, save  # noqa: E402
 
 SEED = {'nominal': (251.0, 3.92), 'strut_buckled': (170.0, 3.75), 'wing_buckled': None}
 
@@ -64,8 +64,8 @@ def flutter_vg(path):
 
 def transients(path13, path14, speed=198.12):
     """The seed's Figs 13 (2.5 g) and 14 (-1 g): trim + 1-cosine gust, 0-10 s at 1 ms."""
-    from aeroservo_sim.disturbances import OneMinusCosineGust
-    from aeroservo_sim.trim import trimmed_simulation
+    from aeroservo_sim.engine.disturbances import OneMinusCosineGust
+    from aeroservo_sim.analysis.trim import trimmed_simulation
     model = load_model(os.path.join(ROOT, 'config', 'models', 'sbw', 'sbw.yaml'))
     gust = model.gusts[0]
     g = OneMinusCosineGust(gust['amplitude'], gust['length'], speed, gust['delay'])

@@ -25,10 +25,10 @@ from scipy.linalg import solve_discrete_are
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
-from aeroservo_sim.closedloop import closed_loop_flutter  # noqa: E402
-from aeroservo_sim.controllers import StateSpaceController  # noqa: E402
-from aeroservo_sim.database import build_subsystems  # noqa: E402
-from aeroservo_sim.model import load_model  # noqa: E402
+from aeroservo_sim.analysis.closedloop import closed_loop_flutter  # noqa: E402
+from aeroservo_sim.engine.controllers import StateSpaceController  # noqa: E402
+from aeroservo_sim.model.database import build_subsystems  # noqa: E402
+from aeroservo_sim.model.schema import load_model  # noqa: E402
 
 MODEL = os.path.join(ROOT, 'config', 'models', 'conner_actuated.yaml')
 OUT = os.path.join(ROOT, 'config', 'controllers', 'flutter_suppression.yaml')
@@ -123,7 +123,7 @@ def main(argv=None):
 
 
 def _zero(sub):
-    from aeroservo_sim.controllers import ZeroController
+    from aeroservo_sim.engine.controllers import ZeroController
     return ZeroController(len(sub.outputs), 1)
 
 

@@ -33,7 +33,7 @@ def pytest_sessionfinish(session, exitstatus):
 @pytest.fixture(scope='session')
 def conner():
     """The shipped Conner freeplay model."""
-    from aeroservo_sim.model import load_model
+    from aeroservo_sim.model.schema import load_model
     return load_model(CONNER)
 
 

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from aeroservo_sim.cli import main
-from aeroservo_sim.database import RuntimeDatabase
-from aeroservo_sim.errors import DatabaseError, InputError
+from aeroservo_sim.model.database import RuntimeDatabase
+from aeroservo_sim.inputs.errors import DatabaseError, InputError
 
 from aeroservo_sim.testing import CONNER, SOURCE_ROOT, TEST_DATA as DATA
 
@@ -64,7 +64,7 @@ def test_bad_parameter_file(capsys, tmp_path, name, needle):
 
 
 def test_shipped_parameter_file_is_valid():
-    from aeroservo_sim.launcher import check_params_file
+    from aeroservo_sim.graph.launcher import check_params_file
     from aeroservo_sim.testing import SOURCE_ROOT as ROOT
     check_params_file(os.path.join(ROOT, 'config', 'aeroservo_sim.yaml'))
 

@@ -1,4 +1,4 @@
-"""Recording (recorder_node) and analysis from bags (aeroservo_sim.bag, ``analyze``).
+"""Recording (recorder_node) and analysis from bags (aeroservo_sim.bags.reader, ``analyze``).
 
 Real processes over real DDS on an isolated domain (aeroservo_sim.testing.ros).  The graph is
 started by hand (plant paused, controller, recorder), and the plant is unpaused once the
@@ -119,9 +119,9 @@ def test_the_recorders_fastdds_profile_is_read_by_this_fast_dds(ros_domain):
 
 
 def test_recorded_lockstep_run_equals_offline_simulation(lockstep_bag):
-    from aeroservo_sim.bag import read_bag
-    from aeroservo_sim.model import load_model
-    from aeroservo_sim.simulate import simulate
+    from aeroservo_sim.bags.reader import read_bag
+    from aeroservo_sim.model.schema import load_model
+    from aeroservo_sim.engine.simulate import simulate
     out, last, _ = lockstep_bag
     bag = read_bag(out)
     steps = last['steps']
@@ -156,9 +156,9 @@ def test_recorded_lockstep_run_equals_offline_simulation(lockstep_bag):
 
 
 def test_analyze_cli_matches_simulate_json(lockstep_bag, tmp_path):
-    from aeroservo_sim.analysis import summarize
-    from aeroservo_sim.model import load_model
-    from aeroservo_sim.simulate import simulate
+    from aeroservo_sim.analysis.response import summarize
+    from aeroservo_sim.model.schema import load_model
+    from aeroservo_sim.engine.simulate import simulate
     out, _, _ = lockstep_bag
     png = tmp_path / 'bag.png'
     res = _analyze(out, '--json', '--plot', png)
@@ -193,8 +193,8 @@ def test_analyze_cli_rejects_non_bags(tmp_path):
 
 def test_corrupt_and_incomplete_bags_are_input_errors(lockstep_bag, tmp_path):
     import shutil
-    from aeroservo_sim.bag import analyze_bag, read_bag
-    from aeroservo_sim.errors import InputError
+    from aeroservo_sim.bags.reader import analyze_bag, read_bag
+    from aeroservo_sim.inputs.errors import InputError
     out, _, _ = lockstep_bag
     bad = tmp_path / 'truncated'
     shutil.copytree(out, bad)
@@ -231,7 +231,7 @@ def test_existing_bag_folder_is_not_overwritten(ros_domain, tmp_path):
 @pytest.mark.parametrize('storage, how', [('mcap', 'sigint_all'), ('sqlite3', 'sigint_all'),
                                           ('mcap', 'plant_killed_then_sigterm')])
 def test_interrupted_run_leaves_a_readable_bag(ros_domain, tmp_path, storage, how):
-    from aeroservo_sim.bag import analyze_bag, read_bag
+    from aeroservo_sim.bags.reader import analyze_bag, read_bag
     out = tmp_path / 'cut.bag'
     with Probe(ros_domain) as probe:
         rstatus = probe.subscribe(String, 'recorder_status', qos.METADATA)

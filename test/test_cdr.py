@@ -15,7 +15,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Int32
 
-from aeroservo_sim import cdr
+from aeroservo_sim.runtime import cdr
 from aeroservo_sim.nodes.arrays import make_array, set_step_tag, sim_time_msg, step_tag
 
 labels = st.lists(st.text(st.characters(blacklist_characters=',\x00',

@@ -5,14 +5,14 @@ import os
 import numpy as np
 import pytest
 
-from aeroservo_sim.analysis import summarize
-from aeroservo_sim.closedloop import closed_loop_flutter, delay_sweep
-from aeroservo_sim.controllers import (LoopImperfections, ScheduledGain, ZeroController,
+from aeroservo_sim.analysis.response import summarize
+from aeroservo_sim.analysis.closedloop import closed_loop_flutter, delay_sweep
+from aeroservo_sim.engine.controllers import (LoopImperfections, ScheduledGain, ZeroController,
                                        load_controller)
-from aeroservo_sim.errors import InputError
-from aeroservo_sim.flutter import flutter_point
-from aeroservo_sim.model import load_model
-from aeroservo_sim.simulate import simulate
+from aeroservo_sim.inputs.errors import InputError
+from aeroservo_sim.analysis.flutter import flutter_point
+from aeroservo_sim.model.schema import load_model
+from aeroservo_sim.engine.simulate import simulate
 
 from aeroservo_sim.testing import SOURCE_ROOT as ROOT
 

@@ -70,9 +70,9 @@ def test_the_launch_file_takes_its_defaults_from_the_package():
 def test_simulate_and_run_start_from_the_models_initial_condition(conner):
     # 'simulate --speed 30' once started at rest (regime decay, nothing moved) while 'run
     # --speed 30' started at alpha = 0.01 and diverged: now both start where the model says
-    from aeroservo_sim.analysis import summarize
+    from aeroservo_sim.analysis.response import summarize
     from aeroservo_sim.cli.simulate import initial_condition
-    from aeroservo_sim.simulate import simulate
+    from aeroservo_sim.engine.simulate import simulate
     args = build_parser().parse_args(['simulate', '--speed', '30'])
     start = initial_condition(args, conner)
     assert start == {'alpha': 0.01} == conner.initial

@@ -12,9 +12,9 @@ from aeroservo_sim.aero.dlm import aic, boxes_from_macroelements, rectangular_wi
 from aeroservo_sim.aero.gaf import generalized_forces, gust_column  # noqa: E402
 from aeroservo_sim.aero.splines import GridSet, beam_spline, rigid_spline  # noqa: E402
 from aeroservo_sim.aero.theodorsen import theodorsen_function  # noqa: E402
-from aeroservo_sim.flutter import flutter_point  # noqa: E402
+from aeroservo_sim.analysis.flutter import flutter_point  # noqa: E402
 from aeroservo_sim.importers.zaero import read_deck  # noqa: E402
-from aeroservo_sim.model import model_from_dict  # noqa: E402
+from aeroservo_sim.model.schema import model_from_dict  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONNER_DECK = os.path.join(ROOT, 'test', 'data', 'zaero_nlfltr', 'case1_conner_freeplay',

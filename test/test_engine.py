@@ -6,14 +6,14 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete
 
-from aeroservo_sim.database import RuntimeDatabase, build_subsystems
-from aeroservo_sim.discretize import zoh
-from aeroservo_sim.errors import DatabaseError
-from aeroservo_sim.model import load_model, model_from_dict
-from aeroservo_sim.reference import convergence_study, observed_order, reference_solution
-from aeroservo_sim.simulate import simulate
-from aeroservo_sim.switched import SwitchedSystem
-from aeroservo_sim.disturbances import OneMinusCosineGust
+from aeroservo_sim.model.database import RuntimeDatabase, build_subsystems
+from aeroservo_sim.model.discretize import zoh
+from aeroservo_sim.inputs.errors import DatabaseError
+from aeroservo_sim.model.schema import load_model, model_from_dict
+from aeroservo_sim.analysis.reference import convergence_study, observed_order, reference_solution
+from aeroservo_sim.engine.simulate import simulate
+from aeroservo_sim.engine.switched import SwitchedSystem
+from aeroservo_sim.engine.disturbances import OneMinusCosineGust
 
 from aeroservo_sim.testing import TEST_DATA as DATA
 
@@ -157,7 +157,7 @@ def test_static_trim_is_an_equilibrium(conner):
     # a constant hinge moment holds the flap outside the freeplay band: started at the static
     # aeroelastic trim solution, the airfoil stays there (Chen & Sulaeman, sec. III: the trim
     # solution as initial condition)
-    from aeroservo_sim.statespace import static_trim
+    from aeroservo_sim.model.statespace import static_trim
     load = np.array([0.0, 0.0, 0.2])              # N m on the flap
     xi, region = static_trim(conner, 5.0, load)
     assert conner.region_names[region] == 'flap_above'
@@ -172,7 +172,7 @@ def test_static_trim_is_an_equilibrium(conner):
 
 
 def test_acceleration_output_is_the_derivative_of_velocity():
-    from aeroservo_sim.model import load_model
+    from aeroservo_sim.model.schema import load_model
     m = load_model(os.path.join(os.path.dirname(DATA), '..', 'config', 'models',
                                 'conner_freeplay.yaml'))
     raw = dict(m.raw)
@@ -190,7 +190,7 @@ def test_reference_with_held_inputs_is_the_discrete_system(conner):
     # inputs held over each step (a one-cycle flap pulse, changing every step) are exact for
     # the zero-order-hold discretization, so the event-switched discrete states and the
     # restarted solve_ivp reference agree to the integrator's tolerance through crossings
-    from aeroservo_sim.simulate import input_rows, one_cycle_flap
+    from aeroservo_sim.engine.simulate import input_rows, one_cycle_flap
     db = RuntimeDatabase(conner, 1e-3, speeds=[17.447])
     sub = db.get(17.447)
     flap = [one_cycle_flap(conner, np.radians(8), 3.0)]

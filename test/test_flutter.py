@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from aeroservo_sim.flutter import flutter_analysis, flutter_point, parameter_sweep
-from aeroservo_sim.model import model_from_dict
+from aeroservo_sim.analysis.flutter import flutter_analysis, flutter_point, parameter_sweep
+from aeroservo_sim.model.schema import model_from_dict
 
 
 def test_conner_nominal_flutter_speed(conner):
@@ -58,6 +58,6 @@ def test_hodges_pierce_pitch_plunge_flutter():
 def test_flutter_speed_is_a_sign_change_of_damping(conner):
     # property: just below the flutter speed every eigenvalue is stable, just above one is not
     u, _, _ = flutter_point(conner, conner.nominal_region, np.arange(1, 40, 0.5))
-    from aeroservo_sim.flutter import eigenvalues
+    from aeroservo_sim.analysis.flutter import eigenvalues
     assert np.max(eigenvalues(conner, u * 0.999, conner.nominal_region).real) < 0
     assert np.max(eigenvalues(conner, u * 1.001, conner.nominal_region).real) > 0

@@ -1,6 +1,6 @@
 """Fuzzing the input path (issue 14): random YAML documents, random mutations of the shipped
 model and controller files, and random expressions from a small grammar (``**`` towers, deep
-nesting, huge literals) end in success or an :class:`~aeroservo_sim.errors.InputError`
+nesting, huge literals) end in success or an :class:`~aeroservo_sim.inputs.errors.InputError`
 naming the file and field: never another exception, a hang or more than 1 GB of memory.
 
 Each property runs in a forked child process (a hang, even inside C code such as a huge
@@ -22,11 +22,11 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from aeroservo_sim import safeyaml
-from aeroservo_sim.controllers import load_controller
-from aeroservo_sim.errors import InputError
-from aeroservo_sim.expressions import evaluate
-from aeroservo_sim.model import Model, load_model, model_from_dict
+from aeroservo_sim.inputs import safeyaml
+from aeroservo_sim.engine.controllers import load_controller
+from aeroservo_sim.inputs.errors import InputError
+from aeroservo_sim.inputs.expressions import evaluate
+from aeroservo_sim.model.schema import Model, load_model, model_from_dict
 from aeroservo_sim.testing import CONNER
 
 #: examples per property (FUZZ_EXAMPLES=2000 for a longer search; ~40 s)

@@ -65,7 +65,7 @@ def test_two_runs_side_by_side_get_their_own_domains(tmp_path, conner):
 
 
 def test_forged_status_and_plant_info_are_ignored_and_named(tmp_path, conner):
-    from aeroservo_sim.bag import read_bag
+    from aeroservo_sim.bags.reader import read_bag
     bag = tmp_path / 'run.bag'
     forged_info = {'run_id': 'forged', 'model': 'forged', 'model_hash': 'f0f0',
                    'dt': 0.001, 'mode': 'lockstep', 'sensors': [{'name': f's{i}'}
@@ -102,7 +102,7 @@ def test_a_killed_recorder_leaves_a_readable_bag(tmp_path, mode):
     # SIGKILL of the recorder mid-run: the run says so (non-zero), and the bag is rebuilt
     # from the recorder's last checkpoint (every 0.5 s): rosbags reads it, and at most the
     # last second is lost
-    from aeroservo_sim.bag import read_bag
+    from aeroservo_sim.bags.reader import read_bag
     bag = tmp_path / f'{mode}.bag'
     with isolated_domain() as domain, Probe(domain) as probe:
         rec_status = probe.subscribe(String, 'recorder_status', qos.METADATA)

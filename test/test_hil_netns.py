@@ -29,7 +29,7 @@ import time
 import numpy as np
 import pytest
 
-from aeroservo_sim.cdr import decode_array
+from aeroservo_sim.runtime.cdr import decode_array
 from aeroservo_sim.testing import CONNER, SOURCE_ROOT as ROOT
 from aeroservo_sim.testing.hil_analysis import (envelope, growth_rate, oscillation_frequency,
                                                 samples, wait_progress, window)
@@ -252,8 +252,8 @@ def test_discovery_settings_across_the_link(hil, tmp_path, link):
 # -- 2. lockstep across the link ----------------------------------------------------------------
 
 def test_lockstep_across_a_lossy_slow_link_is_bit_identical(hil, domain, tmp_path, conner):
-    from aeroservo_sim.controllers import GainController
-    from aeroservo_sim.simulate import simulate
+    from aeroservo_sim.engine.controllers import GainController
+    from aeroservo_sim.engine.simulate import simulate
     T = 0.5
     gain = tmp_path / 'gain.yaml'
     gain.write_text(f'type: gain\nG: {G}\n')
@@ -366,9 +366,9 @@ def test_realtime_loop_delay_sets_the_flutter_boundary(hil, domain, tmp_path):
     # and under a step of processing: DDS, emulator, control law) and stable (boundary
     # 31.1 m/s); over a 4.5 ms link it is ~10 and unstable at every speed. One run: the link
     # slows down mid-run, as a real one may.
-    from aeroservo_sim.closedloop import closed_loop_eigenvalues
-    from aeroservo_sim.controllers import load_controller
-    from aeroservo_sim.model import load_model
+    from aeroservo_sim.analysis.closedloop import closed_loop_eigenvalues
+    from aeroservo_sim.engine.controllers import load_controller
+    from aeroservo_sim.model.schema import load_model
     U, slow_at = 26.0, 2.5
     fast, slow = 0.001, 0.0045                 # one-way delays [s]
     model_file = _linear_actuated(tmp_path)

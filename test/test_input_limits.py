@@ -12,12 +12,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from aeroservo_sim import limits, safeyaml
-from aeroservo_sim.controllers import LoopImperfections, ZeroController, check_command
-from aeroservo_sim.database import RuntimeDatabase, build_subsystems
-from aeroservo_sim.errors import DatabaseError, InputError, ModelError
-from aeroservo_sim.expressions import evaluate
-from aeroservo_sim.model import load_model, model_from_dict
+from aeroservo_sim.inputs import limits, safeyaml
+from aeroservo_sim.engine.controllers import LoopImperfections, ZeroController, check_command
+from aeroservo_sim.model.database import RuntimeDatabase, build_subsystems
+from aeroservo_sim.inputs.errors import DatabaseError, InputError, ModelError
+from aeroservo_sim.inputs.expressions import evaluate
+from aeroservo_sim.model.schema import load_model, model_from_dict
 from aeroservo_sim.runtime.parameters import PLANT, PlantConfig
 from aeroservo_sim.runtime.plant import PlantCore, database_path
 from aeroservo_sim.testing import CONNER
@@ -270,7 +270,7 @@ def test_one_check_of_the_command_names_the_class_and_file():
 
 def test_the_kernels_pack_cache_does_not_keep_dropped_airspeeds_alive(conner):
     import gc
-    from aeroservo_sim import kernels
+    from aeroservo_sim.engine import kernels
     db = RuntimeDatabase(conner, DT, speeds=[5.0, 6.0], max_speeds=1)
     sub = db.get(7.0)
     key = id(sub)

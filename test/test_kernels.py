@@ -1,4 +1,4 @@
-"""The compiled stepping path (aeroservo_sim.kernels) against the numpy reference."""
+"""The compiled stepping path (aeroservo_sim.engine.kernels) against the numpy reference."""
 import os
 import subprocess
 import sys
@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from aeroservo_sim import kernels
-from aeroservo_sim.database import RuntimeDatabase, SubSystems
-from aeroservo_sim.discretize import zoh
-from aeroservo_sim.simulate import Simulator, input_rows, one_cycle_flap, simulate
-from aeroservo_sim.switched import SwitchedSystem
+from aeroservo_sim.engine import kernels
+from aeroservo_sim.model.database import RuntimeDatabase, SubSystems
+from aeroservo_sim.model.discretize import zoh
+from aeroservo_sim.engine.simulate import Simulator, input_rows, one_cycle_flap, simulate
+from aeroservo_sim.engine.switched import SwitchedSystem
 
 from aeroservo_sim.testing import SOURCE_ROOT as ROOT
 
@@ -210,10 +210,10 @@ def test_fallback_without_numba():
 import sys
 sys.modules['numba'] = None                      # makes "import numba" raise ImportError
 import numpy as np
-from aeroservo_sim import kernels
-from aeroservo_sim.model import load_model
-from aeroservo_sim.database import RuntimeDatabase
-from aeroservo_sim.simulate import simulate, one_cycle_flap, input_rows
+from aeroservo_sim.engine import kernels
+from aeroservo_sim.model.schema import load_model
+from aeroservo_sim.model.database import RuntimeDatabase
+from aeroservo_sim.engine.simulate import simulate, one_cycle_flap, input_rows
 assert not kernels.HAVE_NUMBA
 m = load_model(sys.argv[1])
 db = RuntimeDatabase(m, 1e-3, speeds=[17.447])
@@ -342,7 +342,8 @@ def test_interpolate_scheme_uses_the_reference():
 
 
 def test_constants_equal_the_reference():
-    from aeroservo_sim import regions, switched
+    from aeroservo_sim.engine import switched
+    from aeroservo_sim.model import regions
     assert kernels._BIG == regions.DIVERGENCE_BOUND
     assert kernels._MAX_EVENTS == switched._MAX_EVENTS_PER_STEP
     assert kernels._TAYLOR_TOL == switched._TAYLOR_TOL
@@ -361,7 +362,7 @@ def test_bad_arguments(db):
         kernels.run_many([sub], np.zeros(22), np.zeros((5, 4)), backend='gpu')
 
 
-# -- the jitted twins against the one definition (aeroservo_sim.regions) -----------------------
+# -- the jitted twins against the one definition (aeroservo_sim.model.regions) --
 _finite = st.floats(-1e13, 1e13, allow_nan=False)
 _value = st.one_of(_finite, st.just(np.nan), st.just(np.inf), st.just(-np.inf),
                    st.sampled_from([-0.05, -0.02, 0.0, 0.03, 0.1, 1e12, -1e12]))
@@ -371,7 +372,7 @@ _value = st.one_of(_finite, st.just(np.nan), st.just(np.inf), st.just(-np.inf),
        st.lists(st.floats(0.01, 1e13), min_size=0, max_size=3))
 @settings(max_examples=400, deadline=None)
 def test_jitted_divergence_test_is_regions_diverged(x, limits):
-    from aeroservo_sim.regions import diverged
+    from aeroservo_sim.model.regions import diverged
     x = np.array(x)
     lim = np.array(limits) if limits else np.zeros(1)
     assert kernels._diverged(x, x.size, lim, len(limits)) == diverged(x, np.array(limits))
@@ -382,7 +383,7 @@ def test_jitted_divergence_test_is_regions_diverged(x, limits):
 def test_jitted_region_lookup_is_the_region_grid(v):
     # two parameters, breakpoints [-0.02, 0.0, 0.03] and [0.1]: a value on a breakpoint
     # belongs to the cell above, NaN to the last cell
-    from aeroservo_sim.regions import RegionGrid
+    from aeroservo_sim.model.regions import RegionGrid
     sub = _synthetic(breakpoints=([-0.02, 0.0, 0.03], [0.1]))
     p = kernels.pack(sub)
     grid = RegionGrid.of(sub)

@@ -59,13 +59,11 @@ ROS = {'rclpy', 'std_msgs', 'std_srvs', 'rosgraph_msgs', 'builtin_interfaces',
 
 
 def _group(module):
-    """The layer of a module: a subpackage's name, 'launcher', or 'core'."""
+    """The layer of a module: its subpackage's name, or 'base' for the root's shared names."""
     parts = module.split('.')
-    if len(parts) == 1:
-        return 'core'
-    if parts[1] in ('cli', 'nodes', 'runtime', 'testing', 'aero', 'launcher', 'importers'):
-        return parts[1]
-    return 'core'
+    if len(parts) == 1 or not MODULES[module].endswith('__init__.py') and len(parts) == 2:
+        return 'base'
+    return parts[1]
 
 
 def test_no_import_cycles():
@@ -87,17 +85,39 @@ def test_no_import_cycles():
     assert not cycles, cycles
 
 
-# what each group may import from the package (the layers, bottom up)
+# The layers, bottom up: what each package may import from the package. The numerical
+# core is inputs < aero < model < engine < analysis; importers and studies build on it; the ROS
+# side (runtime, bags, nodes, graph) and the CLI sit on top.
+_BASE = {'base', 'inputs'}
+_CORE = _BASE | {'aero', 'model', 'engine', 'analysis'}
 ALLOWED = {
-    'core': {'core', 'aero'},
-    'aero': {'core', 'aero'},
-    'importers': {'core', 'aero', 'importers'},
-    'runtime': {'core', 'aero', 'runtime'},
-    'nodes': {'core', 'aero', 'runtime', 'nodes'},
-    'launcher': {'core', 'aero', 'runtime', 'nodes', 'launcher'},
-    'cli': {'core', 'aero', 'importers', 'runtime', 'launcher', 'cli'},
-    'testing': {'core', 'aero', 'runtime', 'nodes', 'testing'},
+    'base': {'base'},
+    'inputs': _BASE,
+    'aero': _BASE | {'aero'},
+    'model': _BASE | {'aero', 'model'},
+    'engine': _BASE | {'aero', 'model', 'engine'},
+    'analysis': _CORE,
+    'importers': _CORE | {'importers'},
+    'study': _CORE | {'study'},
+    'runtime': _CORE | {'runtime'},
+    'bags': _CORE | {'runtime', 'bags'},
+    'nodes': _CORE | {'runtime', 'nodes'},
+    'graph': _CORE | {'runtime', 'bags', 'nodes', 'graph'},
+    'cli': _CORE | {'importers', 'study', 'runtime', 'bags', 'graph', 'cli'},
+    'testing': _CORE | {'runtime', 'bags', 'nodes', 'testing'},
 }
+#: The numerical core and the plain-Python helpers: no rclpy.
+NO_ROS = ('base', 'inputs', 'aero', 'model', 'engine', 'analysis', 'importers', 'study',
+          'runtime', 'bags')
+
+
+def test_every_package_has_a_layer():
+    assert {_group(m) for m in MODULES} == set(ALLOWED)
+
+
+def test_the_root_holds_only_the_shared_names():
+    root = {m for m in MODULES if _group(m) == 'base' and m != 'aeroservo_sim'}
+    assert root == {'aeroservo_sim.defaults', 'aeroservo_sim.vocabulary'}, root
 
 
 @pytest.mark.parametrize('module', sorted(MODULES))
@@ -109,12 +129,10 @@ def test_no_upward_imports(module):
 
 
 @pytest.mark.parametrize('module', sorted(m for m in MODULES
-                                          if _group(m) in ('core', 'aero', 'runtime',
-                                                           'importers')
+                                          if _group(m) in NO_ROS
                                           or m in ('aeroservo_sim.testing',
                                                    'aeroservo_sim.cli.validators',
-                                                   'aeroservo_sim.cli.common',
-                                                   'aeroservo_sim.cdr')))
+                                                   'aeroservo_sim.cli.common')))
 def test_no_ros_outside_the_nodes(module):
     assert not EXTERNAL[module] & ROS, f'{module} imports {EXTERNAL[module] & ROS}'
 

@@ -17,10 +17,10 @@ pytestmark = pytest.mark.ros
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, String
 
-from aeroservo_sim.controllers import GainController
+from aeroservo_sim.engine.controllers import GainController
 from aeroservo_sim.nodes import qos
 from aeroservo_sim.nodes.arrays import make_array, set_step_tag, step_tag
-from aeroservo_sim.simulate import simulate
+from aeroservo_sim.engine.simulate import simulate
 from aeroservo_sim.testing import GAIN as G
 from aeroservo_sim.testing.ros import (Probe, controller_process as controller,
                                        plant_process as plant, quiet, statuses, wait_for)
@@ -206,7 +206,7 @@ def _run_cli(tmp_path, *args, timeout=180):
 def test_run_command_fast_lockstep_records_every_step(tmp_path):
     # the README's fast lockstep recipe: plant and controller on one CPU, best effort; the
     # recorder follows the plant's QoS (a reliable reader would not match) and gets the steps
-    from aeroservo_sim.bag import read_bag
+    from aeroservo_sim.bags.reader import read_bag
     bag_dir = tmp_path / 'fast.bag'
     p = _run_cli(tmp_path, '--duration', '1.0', '--cpus', LAST_CPU,
                  '--lockstep-reliability', 'best_effort', '--record', str(bag_dir), '--json',

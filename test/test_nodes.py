@@ -13,11 +13,11 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Int32, String
 from std_srvs.srv import Trigger
 
-from aeroservo_sim.controllers import GainController
-from aeroservo_sim.database import RuntimeDatabase
+from aeroservo_sim.engine.controllers import GainController
+from aeroservo_sim.model.database import RuntimeDatabase
 from aeroservo_sim.nodes import qos
 from aeroservo_sim.nodes.arrays import make_array
-from aeroservo_sim.simulate import Simulator, initial_state, simulate
+from aeroservo_sim.engine.simulate import Simulator, initial_state, simulate
 from aeroservo_sim.testing import GAIN
 from aeroservo_sim.testing.ros import (Probe, controller_process, node_process, paused_at,
                                        plant_process, python_cmd, quiet, ros_process,
@@ -269,8 +269,8 @@ def test_bad_parameter_exits_2_with_message(ros_domain, tmp_path):
 def test_lockstep_flutter_suppression_over_topics_matches_offline(ros_domain, tmp_path):
     # the actuated airfoil at 26 m/s (above the open-loop flutter speed) with the LQG law of
     # examples/design_flutter_suppression.py, over ROS in lockstep: bit-identical to offline
-    from aeroservo_sim.controllers import load_controller
-    from aeroservo_sim.model import load_model
+    from aeroservo_sim.engine.controllers import load_controller
+    from aeroservo_sim.model.schema import load_model
     from aeroservo_sim.testing import SOURCE_ROOT as ROOT
     model_file = os.path.join(ROOT, 'config', 'models', 'conner_actuated.yaml')
     lqg = os.path.join(ROOT, 'config', 'controllers', 'flutter_suppression.yaml')
@@ -297,7 +297,7 @@ def test_user_class_controller_closes_the_loop_as_offline(ros_domain, tmp_path, 
                                                           monkeypatch):
     # a user law named module:Class closes the loop in the controller node exactly as offline
     from aeroservo_sim.testing import TEST_DATA as DATA
-    from aeroservo_sim.controllers import load_controller
+    from aeroservo_sim.engine.controllers import load_controller
     monkeypatch.syspath_prepend(DATA)          # the user's module, for the offline run
     env = {'PYTHONPATH': os.pathsep.join([DATA, os.environ.get('PYTHONPATH', '')])}
     T = 1.0
@@ -345,7 +345,7 @@ def test_disturbance_node_publishes_the_gust_at_the_sim_time_of_each_clock(ros_d
     # the probe is the /clock source: it publishes a sim time, waits for the gust sample of
     # that time, then the next, so no sample is lost however loaded the machine is; each one
     # must be the core's 1-cosine gust at exactly that time, and nothing runs on wall time
-    from aeroservo_sim.disturbances import OneMinusCosineGust
+    from aeroservo_sim.engine.disturbances import OneMinusCosineGust
     from aeroservo_sim.nodes.arrays import sim_time_msg
     gust = OneMinusCosineGust(0.5, 6.35, 17.447, 0.2)
     times = np.round(np.concatenate([[0.0, 0.1, 0.19], np.arange(0.2, 0.58, 0.02),

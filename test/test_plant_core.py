@@ -4,10 +4,10 @@ the declared defaults, stepped, paused, reset, and reporting the status the node
 import numpy as np
 import pytest
 
-from aeroservo_sim.errors import InputError
+from aeroservo_sim.inputs.errors import InputError
 from aeroservo_sim.runtime.parameters import PLANT, PlantConfig, parse_initial
 from aeroservo_sim.runtime.plant import PlantCore
-from aeroservo_sim.simulate import simulate
+from aeroservo_sim.engine.simulate import simulate
 from aeroservo_sim.testing import CONNER
 
 

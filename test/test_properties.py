@@ -5,13 +5,13 @@ from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from aeroservo_sim.database import build_subsystems
-from aeroservo_sim.discretize import zoh
-from aeroservo_sim.model import model_from_dict
-from aeroservo_sim.reference import reference_solution
+from aeroservo_sim.model.database import build_subsystems
+from aeroservo_sim.model.discretize import zoh
+from aeroservo_sim.model.schema import model_from_dict
+from aeroservo_sim.analysis.reference import reference_solution
 from aeroservo_sim.aero.rfa import roger_fit
-from aeroservo_sim.simulate import simulate
-from aeroservo_sim.switched import SwitchedSystem
+from aeroservo_sim.engine.simulate import simulate
+from aeroservo_sim.engine.switched import SwitchedSystem
 
 seeds = st.integers(min_value=0, max_value=2 ** 32 - 1)
 FAST = settings(max_examples=25, deadline=None)
@@ -124,7 +124,7 @@ def test_state_is_continuous_across_region_boundaries(seed, n, scale):
 
 
 def test_offline_runs_are_bit_identical(conner):
-    from aeroservo_sim.disturbances import Turbulence
+    from aeroservo_sim.engine.disturbances import Turbulence
     for backend in ('numpy', 'compiled'):
         runs = [simulate(conner, 17.447, 1.0, 1e-3, initial={'alpha': 0.01}, backend=backend,
                          disturbances=[Turbulence('dryden', 0.5, 20.0, 17.447, 1e-3, seed=7)])
@@ -138,7 +138,7 @@ def test_offline_runs_are_bit_identical(conner):
 
 @pytest.mark.parametrize('spectrum', ['dryden', 'von_karman'])
 def test_turbulence_has_the_requested_intensity(spectrum):
-    from aeroservo_sim.disturbances import Turbulence
+    from aeroservo_sim.engine.disturbances import Turbulence
     turb = Turbulence(spectrum, 1.5, 50.0, 20.0, 1e-3, seed=3)
     w, _, _ = turb.sample(np.arange(400000) * 1e-3)
     assert np.std(w) == pytest.approx(1.5, rel=0.08)     # 400 s, about 160 scale lengths

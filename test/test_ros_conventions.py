@@ -17,10 +17,10 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from aeroservo_sim.controllers import GainController
+from aeroservo_sim.engine.controllers import GainController
 from aeroservo_sim.nodes import qos
 from aeroservo_sim.nodes.arrays import make_array
-from aeroservo_sim.simulate import simulate
+from aeroservo_sim.engine.simulate import simulate
 from aeroservo_sim.testing import CONNER, GAIN, SOURCE_ROOT
 from aeroservo_sim.testing.ros import (Probe, assert_clean_exit, controller_process,
                                        plant_process, quiet, run_cli, statuses,
@@ -237,7 +237,7 @@ def test_a_lifecycle_plant_with_a_bad_model_fails_configure_and_stays_up(ros_dom
 def test_two_namespaced_graphs_in_one_domain_keep_to_themselves(tmp_path, conner):
     # two `run --namespace` side by side in one domain, each with its own /clock: both finish
     # with their own airspeed, and each bag holds its own run, equal to its offline run
-    from aeroservo_sim.bag import read_bag
+    from aeroservo_sim.bags.reader import read_bag
     from aeroservo_sim.testing.ros import isolated_domain, ros_env
     import sys
     runs = {}

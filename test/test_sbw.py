@@ -12,10 +12,10 @@ import os
 import numpy as np
 import pytest
 
-from aeroservo_sim.database import RuntimeDatabase
-from aeroservo_sim.flutter import flutter_point
-from aeroservo_sim.model import load_model
-from aeroservo_sim.statespace import state_names
+from aeroservo_sim.model.database import RuntimeDatabase
+from aeroservo_sim.analysis.flutter import flutter_point
+from aeroservo_sim.model.schema import load_model
+from aeroservo_sim.model.statespace import state_names
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SBW = os.path.join(ROOT, 'config', 'models', 'sbw', 'sbw.yaml')
@@ -143,7 +143,7 @@ def _copy_model(tmp_path):
 
 def test_npz_references_are_hashed_and_shape_checked(sbw, tmp_path):
     import yaml
-    from aeroservo_sim.errors import ModelError
+    from aeroservo_sim.inputs.errors import ModelError
     d = _copy_model(tmp_path)
     with np.load(d / 'arrays.npz') as z:
         arrays = {k: z[k] for k in z.files}

@@ -18,9 +18,9 @@ SBW = os.path.join(SOURCE_ROOT, 'config', 'models', 'sbw', 'sbw.yaml')
 
 @pytest.fixture(scope='module')
 def offline():
-    from aeroservo_sim.disturbances import OneMinusCosineGust
-    from aeroservo_sim.model import load_model
-    from aeroservo_sim.trim import trimmed_simulation
+    from aeroservo_sim.engine.disturbances import OneMinusCosineGust
+    from aeroservo_sim.model.schema import load_model
+    from aeroservo_sim.analysis.trim import trimmed_simulation
     m = load_model(SBW)
     g = m.gusts[0]
     return trimmed_simulation(m, m.speed, '-1g', 10.0, disturbances=[
@@ -28,7 +28,7 @@ def offline():
 
 
 def test_lockstep_sbw_run_is_the_offline_run_and_analyze_finds_the_switch(tmp_path, offline):
-    from aeroservo_sim.bag import read_bag
+    from aeroservo_sim.bags.reader import read_bag
     params = tmp_path / 'state.yaml'
     params.write_text('/**/plant_node:\n  ros__parameters:\n    publish_state: true\n')
     bag = tmp_path / 'sbw.bag'

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from aeroservo_sim.cli import main
-from aeroservo_sim.database import RuntimeDatabase
-from aeroservo_sim.disturbances import OneMinusCosineGust
-from aeroservo_sim.flutter import eigenvalues, growth_rate
-from aeroservo_sim.model import load_model
-from aeroservo_sim.trim import free_trim, trim_case, trimmed_simulation
+from aeroservo_sim.model.database import RuntimeDatabase
+from aeroservo_sim.engine.disturbances import OneMinusCosineGust
+from aeroservo_sim.analysis.flutter import eigenvalues, growth_rate
+from aeroservo_sim.model.schema import load_model
+from aeroservo_sim.analysis.trim import free_trim, trim_case, trimmed_simulation
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SBW = os.path.join(ROOT, 'config', 'models', 'sbw', 'sbw.yaml')

@@ -177,11 +177,11 @@ def _context(spec):
 
 def _oracle(spec, case, base_dir):
     """Simulate + summarize of one case, built by hand from its inputs."""
-    from aeroservo_sim.analysis import summarize
-    from aeroservo_sim.controllers import load_controller
-    from aeroservo_sim.disturbances import OneMinusCosineGust, Turbulence
-    from aeroservo_sim.simulate import one_cycle_flap, simulate
-    from aeroservo_sim.model import load_model
+    from aeroservo_sim.analysis.response import summarize
+    from aeroservo_sim.engine.controllers import load_controller
+    from aeroservo_sim.engine.disturbances import OneMinusCosineGust, Turbulence
+    from aeroservo_sim.engine.simulate import one_cycle_flap, simulate
+    from aeroservo_sim.model.schema import load_model
     x = case['inputs']
     params = {k: x[k] for k in ('delta0', 'K_beta') if k in x}
     model = load_model(CONNER, parameters=params or None)

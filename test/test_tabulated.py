@@ -6,8 +6,8 @@ import pytest
 import yaml
 from scipy.io import savemat
 
-from aeroservo_sim.flutter import flutter_point
-from aeroservo_sim.model import model_from_dict
+from aeroservo_sim.analysis.flutter import flutter_point
+from aeroservo_sim.model.schema import model_from_dict
 from aeroservo_sim.aero.theodorsen import AirfoilGeometry, airfoil_gaf
 
 

@@ -4,9 +4,9 @@ and the measured RMS amplitudes of Conner, Tang, Dowell & Virgin (J. Fluids Stru
 import numpy as np
 import pytest
 
-from aeroservo_sim.analysis import summarize
-from aeroservo_sim.simulate import one_cycle_flap, simulate
-from aeroservo_sim.sweep import experiment_rms, response_sweep
+from aeroservo_sim.analysis.response import summarize
+from aeroservo_sim.engine.simulate import one_cycle_flap, simulate
+from aeroservo_sim.analysis.sweep import experiment_rms, response_sweep
 
 U_F = 23.9   # m/s, published linear flutter speed without freeplay (seed, sec. V)
 BIG = np.radians(20.0)   # one-cycle flap oscillation, rad: large enough to reach the 5 Hz LCO

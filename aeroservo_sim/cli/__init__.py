@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 
 __all__ = ['main', 'build_parser', 'VERBS']
 

@@ -9,7 +9,7 @@ import tempfile
 
 import numpy as np
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 
 __all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'progress_bar', 'load_model_arg',
            'add_model_options', 'print_json_or_table', 'print_rms', 'print_regions',
@@ -67,7 +67,7 @@ def add_model_options(parser):
 
 def load_model_arg(args, **params):
     """The model of ``--model``, with named parameters replaced."""
-    from ..model import load_model
+    from ..model.schema import load_model
     return load_model(args.model, parameters=params or None)
 
 
@@ -94,7 +94,7 @@ def print_rms(rms, units):
 
 
 def print_regions(out):
-    """The region line of a run's summary (:func:`aeroservo_sim.analysis.region_report`
+    """The region line of a run's summary (:func:`aeroservo_sim.analysis.response.region_report`
     fields in ``out``), when the run switched regions at all.
 
     The growth rate is the final region's linear system's: a limit cycle ends in a region
@@ -111,7 +111,9 @@ def print_regions(out):
 
 
 def print_bag_summary(out, info, plot=None, as_json=False):
-    """The analysis of a bag (:func:`aeroservo_sim.bag.analyze_bag_report`) as text or JSON."""
+    """The analysis of a bag (:func:`aeroservo_sim.bags.reader.analyze_bag_report`) as text or
+    JSON.
+    """
     if as_json:
         print(json.dumps(out))
         return

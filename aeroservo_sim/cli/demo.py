@@ -39,8 +39,8 @@ def register(sub):
 
 
 def cmd_demo(args):
-    from ..bag import analyze_bag_report
-    from ..launcher import RunRequest, run_graph
+    from ..bags.reader import analyze_bag_report
+    from ..graph.launcher import RunRequest, run_graph
     # keep the demo's DDS traffic on this machine unless the user chose otherwise
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     stamp = time.strftime('%Y%m%d-%H%M%S')
@@ -82,6 +82,6 @@ def _case_model(parts):
 def _named_gust(model_file, name):
     if name is None:
         return None, None, None
-    from ..model import load_model
+    from ..model.schema import load_model
     g = next(g for g in load_model(model_file).gusts if g['name'] == name)
     return g['amplitude'], g['length'], g['delay']

@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 from .common import add_model_options, load_model_arg, print_json_or_table, progress_bar
 from .validators import analysis_delay, check_speeds, delay_list, name_range, range_spec, time_step
 
@@ -37,7 +37,7 @@ def register(sub):
 
 
 def cmd_flutter(args):
-    from ..flutter import flutter_analysis, parameter_sweep
+    from ..analysis.flutter import flutter_analysis, parameter_sweep
     from .common import check_png
     check_png(args.plot)
     model = load_model_arg(args)
@@ -49,7 +49,7 @@ def cmd_flutter(args):
         return _closed_loop(args, model, speeds)
     results = flutter_analysis(model, speeds)
     if args.plot:
-        from ..plots import flutter_figure
+        from ..analysis.plots import flutter_figure
         flutter_figure(results, args.plot, title=f'{model.name}: eigenvalues vs airspeed')
     regions = [r.as_dict() for r in results]
     if args.json:
@@ -79,7 +79,7 @@ def _sweep(args, model, speeds, parameter_sweep):
     out = {'parameter': name, 'region': model.region_names[model.nominal_region],
            'points': points}
     if args.plot:
-        from ..plots import parameter_sweep_figure
+        from ..analysis.plots import parameter_sweep_figure
         parameter_sweep_figure(name, points, args.plot)
     if args.json:
         print(json.dumps(out))
@@ -93,15 +93,15 @@ def _sweep(args, model, speeds, parameter_sweep):
 
 
 def _closed_loop(args, model, speeds):
-    from ..closedloop import closed_loop_flutter, delay_sweep
-    from ..controllers import load_controller
+    from ..analysis.closedloop import closed_loop_flutter, delay_sweep
+    from ..engine.controllers import load_controller
     ctrl = load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt)
     try:
         if args.delays is not None:
             rows = delay_sweep(model, args.dt, ctrl, args.delays, speeds)
             out = {'controller': args.controller, 'dt': args.dt, 'delays': rows}
             if args.plot:
-                from ..plots import delay_sweep_figure
+                from ..analysis.plots import delay_sweep_figure
                 delay_sweep_figure(rows, args.plot)
             print_json_or_table(args, out, rows, ('delay_steps', 'flutter_speed',
                                                   'flutter_frequency'))

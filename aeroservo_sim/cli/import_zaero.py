@@ -32,7 +32,7 @@ def register(subparsers):
 
 
 def cmd_import_zaero(args):
-    from ..errors import InputError
+    from ..inputs.errors import InputError
     from ..importers.build import import_zaero, write_model
     from ..importers.bulk import BulkError
     stem = os.path.splitext(os.path.basename(args.deck))[0]

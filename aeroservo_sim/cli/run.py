@@ -1,11 +1,11 @@
 """``aeroservo-sim run``: the node graph as separate processes, followed to its end
-(:func:`aeroservo_sim.launcher.run_graph`).
+(:func:`aeroservo_sim.graph.launcher.run_graph`).
 """
 import json
 import sys
 
 from .. import defaults
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..vocabulary import MODES, RELIABILITIES, STORAGES
 from .common import print_outcome, show_progress
 from .common import stop_signals
@@ -67,7 +67,7 @@ def _gust(args):
     if args.gust is None:
         return None, None, None
     if isinstance(args.gust, str):
-        from ..model import load_model
+        from ..model.schema import load_model
         from ..runtime.plant import default_model
         model = load_model(args.model or default_model())
         named = {g['name']: g for g in (model.gusts or [])}
@@ -80,7 +80,7 @@ def _gust(args):
 
 
 def cmd_run(args):
-    from ..launcher import RunRequest, run_graph
+    from ..graph.launcher import RunRequest, run_graph
     amplitude, length, delay = _gust(args)
     request = RunRequest(
         mode=args.mode, duration=args.duration, speed=args.speed, params=args.params,

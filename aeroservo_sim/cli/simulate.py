@@ -6,7 +6,7 @@ import sys
 import numpy as np
 
 from .. import defaults
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..vocabulary import SWITCHING_MODES
 from .common import (add_model_options, atomic_write, check_png, load_model_arg, print_regions,
                      print_rms)
@@ -73,8 +73,8 @@ def initial_condition(args, model):
 
 
 def _disturbances(args, model, speed):
-    from ..disturbances import OneMinusCosineGust
-    from ..simulate import one_cycle_flap
+    from ..engine.disturbances import OneMinusCosineGust
+    from ..engine.simulate import one_cycle_flap
     out = []
     if args.one_cycle:
         out.append(one_cycle_flap(model, *args.one_cycle))
@@ -95,9 +95,9 @@ def _disturbances(args, model, speed):
 
 
 def cmd_simulate(args):
-    from ..analysis import region_report, summarize
-    from ..controllers import load_controller
-    from ..simulate import simulate
+    from ..analysis.response import region_report, summarize
+    from ..engine.controllers import load_controller
+    from ..engine.simulate import simulate
     check_png(args.plot)
     if args.out and os.path.splitext(args.out)[1].lower() not in ('.csv', '.npz'):
         raise InputError(f'the output must be .csv or .npz, got {args.out!r}', '--out')
@@ -109,7 +109,7 @@ def cmd_simulate(args):
             if args.controller else None)
     try:
         if args.trim:
-            from ..trim import trimmed_simulation
+            from ..analysis.trim import trimmed_simulation
             if args.initial or args.controller or args.at_rest:
                 raise InputError('--trim starts from the trimmed state; it takes no --initial, '
                                  '--at-rest or --controller', '--trim')
@@ -138,7 +138,7 @@ def cmd_simulate(args):
     if args.out:
         atomic_write(args.out, lambda tmp: _write_result(result, tmp, args.out))
     if args.plot:
-        from ..plots import time_history_figure
+        from ..analysis.plots import time_history_figure
         units = {c.name: c.unit for c in model.coordinates}
         series = [(n, units[n], result.coordinate(n)) for n in result.coordinates]
         time_history_figure(result.t, series, args.plot,

@@ -13,7 +13,7 @@ import re
 import signal
 import sys
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 
 __all__ = ['register', 'cmd_study', 'positive_int', 'scheduler_address', 'positive_seconds']
 

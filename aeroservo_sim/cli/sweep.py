@@ -4,7 +4,7 @@ import json
 import numpy as np
 
 from .. import defaults
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..vocabulary import SWITCHING_MODES
 from .common import add_model_options, check_png, load_model_arg, progress_bar
 from .validators import (amplitude_frequency, check_run_size, check_speeds, positive_float,
@@ -35,9 +35,9 @@ def register(sub):
 
 
 def cmd_sweep(args):
-    from ..flutter import flutter_point
-    from ..plots import response_sweep_figure
-    from ..sweep import experiment_rms, response_sweep
+    from ..analysis.flutter import flutter_point
+    from ..analysis.plots import response_sweep_figure
+    from ..analysis.sweep import experiment_rms, response_sweep
     check_png(args.plot)
     check_run_size(args.duration, args.dt)
     model = load_model_arg(args)

@@ -6,8 +6,8 @@ import os
 
 import numpy as np
 
-from .. import limits
-from ..errors import InputError
+from ..inputs import limits
+from ..inputs.errors import InputError
 
 __all__ = ['finite_float', 'positive_float', 'nonnegative_float', 'nonnegative_int',
            'positive_int', 'int_list', 'range_spec', 'name_value', 'name_range',
@@ -85,7 +85,7 @@ def check_run_size(duration, dt, model=None, option='--duration'):
                          f'{limits.STEPS:.0e} steps per run (about 15 min of computing)',
                          option)
     if model is not None:
-        from ..statespace import input_names, state_names
+        from ..model.statespace import input_names, state_names
         columns = (len(state_names(model)) + len(model.outputs) + len(input_names(model))
                    + len(model.nonlinear_parameters) + 2)
         nbytes = 2 * 8 * columns * (steps + 1)     # the histories and one working copy

@@ -18,7 +18,7 @@ Numbers follow Nastran's real-number rules: ``1.26+05`` and ``-3.6-05`` are 1.26
 """
 import re
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 
 __all__ = ['BulkError', 'Card', 'parse_number', 'read_cards', 'split_sections',
            'LARGE_FIELD_CARDS']

@@ -13,7 +13,7 @@ The layout is built once (:func:`make_array`) and the message is reused: in the 
 ``msg.data`` changes (:func:`set_data`, or ``msg.data = values.tolist()``).  Receivers check the
 length and finiteness with :func:`array_from_msg` and may read the names with
 :func:`labels_from_msg`.  The per-step messages travel as CDR bytes in the same layout
-(:mod:`aeroservo_sim.cdr`).
+(:mod:`aeroservo_sim.runtime.cdr`).
 
 Lockstep step tags
 ------------------
@@ -38,7 +38,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from ..cdr import STEP_TAG, sim_time_parts   # STEP_TAG: the step tag's label prefix
+from ..runtime.cdr import STEP_TAG, sim_time_parts   # STEP_TAG: the step tag's label prefix
 
 __all__ = ['make_array', 'set_step_tag', 'step_tag', 'set_data', 'labels_from_msg',
            'array_from_msg', 'all_finite', 'sim_time_msg']

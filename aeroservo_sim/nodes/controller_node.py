@@ -1,6 +1,6 @@
 """controller_node: answers every sensor message with an actuator command.
 
-The control law is any :mod:`aeroservo_sim.controllers` controller: ``zero``, a controller
+The control law is any :mod:`aeroservo_sim.engine.controllers` controller: ``zero``, a controller
 YAML file (static gain matrix G or discrete state-space Ac, Bc, Cc, Dc), or a user class named
 ``module:Class``. The sensor and command sizes and dt come from the plant's latched
 ``plant_info`` topic, so the controller is built when the plant is seen.
@@ -22,12 +22,12 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from ..controllers import check_command, load_controller
-from ..errors import InputError
+from ..engine.controllers import check_command, load_controller
+from ..inputs.errors import InputError
 from ..runtime.parameters import CONTROLLER
 from ..runtime.runs import RunFilter
 from . import qos
-from ..cdr import ArrayEncoder, ArrayReader
+from ..runtime.cdr import ArrayEncoder, ArrayReader
 from .arrays import all_finite
 from .params import apply_node_scheduling, declare_all
 from .spin import ends_quietly, run_node

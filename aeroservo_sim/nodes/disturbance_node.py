@@ -6,10 +6,10 @@ Two ways to deliver them (parameter ``delivery``):
     The disturbances are known in advance (a 1-cosine gust, seeded turbulence, a pilot input
     shape), so the node publishes their *description* on the latched ``disturbance_schedule``
     topic (JSON: ``{run_id, disturbances: [...]}``, the mappings of
-    :func:`aeroservo_sim.disturbances.disturbance_from_dict`), and the plant evaluates them at
-    each step's midpoint exactly as ``simulate`` does: deterministic in every mode, a lockstep
-    run with a gust is the offline run bit for bit, and a realtime plant gets them without a
-    transport delay. ``~/fire_gust`` adds a 1-cosine gust from the current sim time and
+    :func:`aeroservo_sim.engine.disturbances.disturbance_from_dict`), and the plant evaluates
+    them at each step's midpoint exactly as ``simulate`` does: deterministic in every mode, a
+    lockstep run with a gust is the offline run bit for bit, and a realtime plant gets them
+    without a transport delay. ``~/fire_gust`` adds a 1-cosine gust from the current sim time and
     publishes the schedule again.
 ``stream``
     On every ``/clock`` message (the plant's sim time in lockstep and freerun mode; with
@@ -25,8 +25,8 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from ..disturbances import disturbance_from_dict
-from ..errors import InputError
+from ..engine.disturbances import disturbance_from_dict
+from ..inputs.errors import InputError
 from ..runtime.parameters import DISTURBANCE
 from ..runtime.runs import RunFilter
 from . import qos

@@ -4,7 +4,7 @@ numbers) a range, as ``ros2 param describe`` shows them; and the scheduling para
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.parameter import Parameter
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..runtime.scheduling import apply_scheduling, parse_cpus
 
 __all__ = ['declare', 'declare_all', 'apply_node_scheduling']
@@ -72,7 +72,7 @@ def declare_all(node, specs):
 
     Raises
     ------
-    aeroservo_sim.errors.InputError
+    aeroservo_sim.inputs.errors.InputError
         For a value out of its declared range or of the wrong type (naming the node and the
         parameter), instead of rclpy's exception and traceback.
     """
@@ -111,7 +111,7 @@ def apply_node_scheduling(node, cpus_text, priority):
 
     Raises
     ------
-    aeroservo_sim.errors.InputError
+    aeroservo_sim.inputs.errors.InputError
         On a malformed CPU list, an unavailable CPU or a priority out of range (the node's
         name and the parameter are named).
     """

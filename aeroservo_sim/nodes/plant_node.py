@@ -42,7 +42,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..runtime import lockstep as ls
 from ..runtime.diagnostics import diagnose
 from ..runtime.parameters import PLANT, PlantConfig
@@ -50,7 +50,7 @@ from ..runtime.plant import PlantCore
 from ..runtime.timing import freeze_heap, periodic
 from . import qos
 from .arrays import all_finite, array_from_msg, sim_time_msg
-from ..cdr import ArrayEncoder, ArrayReader, encode_clock, encode_int32
+from ..runtime.cdr import ArrayEncoder, ArrayReader, encode_clock, encode_int32
 from .params import apply_node_scheduling, declare_all
 from .spin import ends_quietly, run_node
 

@@ -34,7 +34,7 @@ Shutdown
     SIGKILL leaves an unfinished bag: every ``CHECKPOINT`` (0.5 s) what was recorded is put
     into the file (the mcap chunk closed and flushed, the sqlite3 transaction committed), and
     the description is kept beside it (``aeroservo_recording.json``), so
-    :func:`aeroservo_sim.bag.recover_bag` (run by ``aeroservo-sim run`` and ``analyze``)
+    :func:`aeroservo_sim.bags.reader.recover_bag` (run by ``aeroservo-sim run`` and ``analyze``)
     rebuilds a complete bag that loses at most the last half second.
 Errors
     An existing ``output`` folder is never overwritten: one-line error, exit status 2.
@@ -53,7 +53,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..runtime.parameters import RECORDER
 from ..runtime.runs import RunFilter
 from ..vocabulary import CUSTOM_PREFIX, MODES, RECORDING_SIDECAR as SIDECAR, STORAGES
@@ -360,7 +360,7 @@ class RecorderNode(Node):
         """Put what has been recorded so far into the file (at most ``CHECKPOINT`` s of it is
         held in memory): the pending mcap chunk is closed and flushed, or the sqlite3
         transaction committed. A SIGKILL then loses at most the last checkpoint period, and
-        :func:`aeroservo_sim.bag.recover_bag` rebuilds a complete bag from the rest.
+        :func:`aeroservo_sim.bags.reader.recover_bag` rebuilds a complete bag from the rest.
         """
         storage = getattr(self.writer, 'storage', None)
         if storage is None or self._closed:

@@ -13,7 +13,7 @@ import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..runtime.timing import freeze_heap
 from . import compat
 
@@ -203,7 +203,7 @@ def ends_quietly(callback):
 def run_node(node_class, args=None):
     """``main()`` of a node: spin ``node_class`` until shutdown, then exit.
 
-    A bad parameter or file (:class:`~aeroservo_sim.errors.InputError`) is reported in one
+    A bad parameter or file (:class:`~aeroservo_sim.inputs.errors.InputError`) is reported in one
     line without a traceback and the process exits with status 2. A node ends its own run by
     setting ``exit_code`` and shutting its context down (never by raising in a callback).
     """

@@ -15,7 +15,7 @@ once, naming the parameter in the error; the README's parameter tables are
 from dataclasses import dataclass, field
 
 from .. import defaults
-from ..errors import InputError
+from ..inputs.errors import InputError
 from ..vocabulary import BACKENDS, MODES, RELIABILITIES, STORAGES, SWITCHING_MODES
 from .timing import StepSchedule
 

@@ -11,10 +11,10 @@ import time
 
 import numpy as np
 
-from ..database import RuntimeDatabase
-from ..errors import InputError
-from ..model import load_model
-from ..simulate import Simulator, initial_state
+from ..model.database import RuntimeDatabase
+from ..inputs.errors import InputError
+from ..model.schema import load_model
+from ..engine.simulate import Simulator, initial_state
 from .parameters import parse_initial
 from .runs import new_run_id
 from .timing import JitterStats, StepSchedule
@@ -76,7 +76,7 @@ class PlantCore:
         self.database_ms = 1e3 * (time.perf_counter() - t0)
         x0, load, self.trim = None, None, None
         if c.trim:                        # the trim loads act throughout, from the trim state
-            from ..trim import trim_state
+            from ..analysis.trim import trim_state
             try:
                 x0, load, self.trim = trim_state(self.model, speed, c.trim, c.trim_source)
             except ValueError as exc:
@@ -146,10 +146,10 @@ class PlantCore:
         return self._u
 
     def set_schedule(self, specs):
-        """Disturbances known in advance, as :func:`aeroservo_sim.disturbances.
+        """Disturbances known in advance, as :func:`aeroservo_sim.engine.disturbances.
         disturbance_from_dict` takes them (``ValueError`` for a bad one).
         """
-        from ..disturbances import disturbance_from_dict
+        from ..engine.disturbances import disturbance_from_dict
         if not isinstance(specs, list):
             raise ValueError('expected a list of disturbances')
         made = [disturbance_from_dict(s, self.sim.speed, self.config.dt) for s in specs]
@@ -167,7 +167,7 @@ class PlantCore:
         """
         if not self.scheduled:
             return None
-        from ..simulate import input_rows
+        from ..engine.simulate import input_rows
         k = self.sim.k
         if self._rows is None or not self._rows_from <= k < self._rows_from + len(self._rows):
             dt = self.config.dt
@@ -176,7 +176,7 @@ class PlantCore:
                 self._rows, self._rows_from = input_rows(
                     self.model, self.scheduled, self.sim.sub, n, dt, extra=1), 0
             else:
-                from ..disturbances import input_history
+                from ..engine.disturbances import input_history
                 block = 10_000
                 start = k - k % block
                 t = (np.arange(start, start + block) + 0.5) * dt

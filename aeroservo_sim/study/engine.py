@@ -215,7 +215,7 @@ class StudyEngine:
         try:
             client, cluster = make_client(self.scheduler, self.scheduler_file, self.workers)
         except (OSError, TimeoutError) as exc:
-            from ..errors import InputError
+            from ..inputs.errors import InputError
             where = self.scheduler or self.scheduler_file
             if where is None:
                 raise

@@ -121,7 +121,7 @@ def stability_map_figure(table, spec, path, x, y, amplitude_output):
     """Regime and LCO amplitude over ``x`` and ``y`` (see the module docstring)."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
-    from ..plots import _plt, save
+    from ..analysis.plots import _plt, save
     plt = _plt()
     col = f'amplitude.{amplitude_output}'
     xs, ys, sev, amp = map_cells(table, x, y, col)
@@ -154,7 +154,7 @@ def stability_map_figure(table, spec, path, x, y, amplitude_output):
 
 def exceedance_figure(table, spec, path, outputs, by=None):
     """Exceedance curves of the peaks of ``outputs``, one curve per value of ``by``."""
-    from ..plots import _plt, save
+    from ..analysis.plots import _plt, save
     plt = _plt()
     fig, axes = plt.subplots(1, len(outputs), figsize=(5.5 * len(outputs), 4.6),
                              constrained_layout=True, squeeze=False)

@@ -11,7 +11,7 @@ through ``simulate(controller=...)``. A case that cannot be run (a parameter val
 refuses, say) gives a row with ``status = 'error'`` and the message, instead of stopping the
 study.
 
-Each row holds the case's inputs, the summary (:func:`aeroservo_sim.analysis.summarize`:
+Each row holds the case's inputs, the summary (:func:`aeroservo_sim.analysis.response.summarize`:
 regime, RMS about the mean of every coordinate over the settled part, dominant frequency,
 region switches; plus the located boundary crossings and, per chosen output, the peak
 ``max |y|`` over the whole run and the half peak-to-peak amplitude over the settled part), and
@@ -90,7 +90,7 @@ def _variant(model, params):
 
 
 def _database(model, dt):
-    from ..database import RuntimeDatabase
+    from ..model.database import RuntimeDatabase
     return _lru(_DATABASES, (model.content_hash, float(dt)),
                 lambda: RuntimeDatabase(model, dt, speeds=[]))
 
@@ -112,7 +112,7 @@ def _controller(ctx, spec, model):
     """A fresh controller for ``spec``; files come as text in the context (a remote worker
     need not see the client's files) and are written once to a private temporary file.
     """
-    from ..controllers import load_controller
+    from ..engine.controllers import load_controller
     text = ctx.controllers.get(spec, '')
     if not text:
         return load_controller(spec, len(model.outputs), len(model.inputs), ctx.dt)
@@ -136,8 +136,8 @@ class _Prepared:
 
 
 def _prepare(ctx, case):
-    from ..disturbances import OneMinusCosineGust, Turbulence
-    from ..simulate import initial_state, one_cycle_flap
+    from ..engine.disturbances import OneMinusCosineGust, Turbulence
+    from ..engine.simulate import initial_state, one_cycle_flap
     p = _Prepared(case)
     inputs = case['inputs']
     params = {k: v for k, v in inputs.items() if k in ctx.model.parameters}
@@ -165,7 +165,7 @@ def _prepare(ctx, case):
 
 
 def _row(ctx, p, result, backend):
-    from ..analysis import settled_slice, summarize
+    from ..analysis.response import settled_slice, summarize
     s = summarize(result, ctx.settle_time)
     case = p.case
     row = {'case_id': case['case_id'], 'case_index': case['case_index'],
@@ -218,8 +218,8 @@ def run_cases(ctx, cases):
     list of dict
         One row per case, in the order given.
     """
-    from .. import kernels
-    from ..simulate import simulate
+    from ..engine import kernels
+    from ..engine.simulate import simulate
     nsteps = int(round(ctx.duration / ctx.dt))
     prepared = []
     for case in cases:
@@ -256,8 +256,8 @@ def run_cases(ctx, cases):
 
 
 def _run_compiled(ctx, part, nsteps):
-    from .. import kernels
-    from ..simulate import input_rows, result_from_run
+    from ..engine import kernels
+    from ..engine.simulate import input_rows, result_from_run
     Us, ok = [], []
     for p in part:
         try:

@@ -55,8 +55,8 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from ..errors import InputError
-from ..fields import FieldReader
+from ..inputs.errors import InputError
+from ..inputs.fields import FieldReader
 
 __all__ = ['StudyError', 'StudySpec', 'Variable', 'load_study', 'study_from_dict',
            'STUDY_KEYS', 'DISTRIBUTIONS', 'MAX_CASES', 'MAX_GRID_VALUES', 'MAX_STEPS',
@@ -181,7 +181,7 @@ def load_study(path):
     ------
     StudyError
         Naming the file and the field, for anything malformed (a bad model file raises the
-        model's :class:`~aeroservo_sim.errors.ModelError`, naming that file).
+        model's :class:`~aeroservo_sim.inputs.errors.ModelError`, naming that file).
     """
     path = str(path)
     try:
@@ -212,7 +212,7 @@ class _Reader(FieldReader):
 
 def study_from_dict(raw, source='<study>', base_dir='.', text=''):
     """Validate a study given as a dict (the parsed YAML). See the module docstring."""
-    from ..model import load_model
+    from ..model.schema import load_model
     r = _Reader(source)
     r.mapping(raw, 'top level', allowed=STUDY_KEYS, required=('model', 'duration'))
     name = r.text(raw.get('name', os.path.splitext(os.path.basename(source))[0]), 'name')
@@ -275,7 +275,7 @@ def study_from_dict(raw, source='<study>', base_dir='.', text=''):
 
 def _flutter_speed(r, model):
     import numpy as np
-    from ..flutter import flutter_point
+    from ..analysis.flutter import flutter_point
     u_f, _, _ = flutter_point(model, model.nominal_region, np.arange(1.0, 120.0, 0.25))
     if u_f is None:
         r.fail('reference_speed', 'the nominal region has no flutter speed below 120 m/s; '
@@ -445,7 +445,7 @@ def _distribution(r, var, value, field):
 
 def _controllers(r, variables, model, dt, base_dir):
     """Every controller named: checked now (errors name its file), files read as text."""
-    from ..controllers import load_controller
+    from ..engine.controllers import load_controller
     var = variables.get('controller')
     if var is None:
         return {}

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
-from .discretize import zoh
+from ..model.discretize import zoh
 
 __all__ = ['OneMinusCosineGust', 'Turbulence', 'PilotInput', 'disturbance_from_dict',
            'PILOT_SHAPES', 'input_history']

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .statespace import aeroelastic_system
+from ..model.statespace import aeroelastic_system
 
 __all__ = ['FlutterResult', 'eigenvalues', 'growth_rate', 'RIGID_BODY_TOLERANCE',
            'first_instability', 'flutter_point', 'flutter_analysis',

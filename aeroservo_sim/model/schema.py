@@ -1,6 +1,6 @@
 """Model files: the nonlinear aeroelastic system split into sub-linear systems (regions).
 
-A model file (YAML, read with :mod:`aeroservo_sim.safeyaml`: no anchors or aliases, no
+A model file (YAML, read with :mod:`aeroservo_sim.inputs.safeyaml`: no anchors or aliases, no
 duplicate keys, at most 16 MB) describes, in SI units:
 
 ``name``, ``description``
@@ -63,7 +63,7 @@ duplicate keys, at most 16 MB) describes, in SI units:
 ``gusts`` (optional)
     Named discrete gusts: ``{name, amplitude [m/s], length [m], delay [s], description}``.
 
-Limits (:mod:`aeroservo_sim.limits`, each with its reason): at most 500 coordinates, 1000
+Limits (:mod:`aeroservo_sim.inputs.limits`, each with its reason): at most 500 coordinates, 1000
 regions, 32 lag roots, 1000 reduced frequencies, 64 ``flight.speeds``, airspeeds up to
 1000 m/s, and 256 MB of sub-systems per airspeed; expressions of at most 1000 characters and
 100 levels, computed in floats (a result that is not a finite real number is an error).
@@ -77,10 +77,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import limits, safeyaml
-from .errors import ModelError
-from .fields import FieldReader
-from .safearrays import dtype_kind_name, mat_arrays, npz_array, open_npz
+from ..inputs import limits, safeyaml
+from ..inputs.errors import ModelError
+from ..inputs.fields import FieldReader
+from ..inputs.safearrays import dtype_kind_name, mat_arrays, npz_array, open_npz
 
 __all__ = ['Model', 'Coordinate', 'NonlinearParameter', 'Region', 'Output', 'InputChannel',
            'Aerodynamics', 'load_model', 'model_from_dict', 'FORMAT_KEYS']
@@ -607,7 +607,7 @@ def _outputs(r, oraw, coords):
 
 
 def _aerodynamics(r, a, names, base_dir):
-    from .aero.rfa import default_lag_roots, roger_fit
+    from ..aero.rfa import default_lag_roots, roger_fit
     r.mapping(a, 'aerodynamics', allowed={'type', 'semichord', 'elastic_axis', 'hinge', 'dofs',
                                           'gust', 'rfa', 'file', 'reference_length'})
     kind = a.get('type', 'none')
@@ -618,7 +618,7 @@ def _aerodynamics(r, a, names, base_dir):
                         allowed={'lag_roots', 'k_max', 'n_k'})
     extra = b''
     if kind == 'theodorsen':
-        from .aero.theodorsen import AirfoilGeometry, airfoil_gaf
+        from ..aero.theodorsen import AirfoilGeometry, airfoil_gaf
         r.mapping(a, 'aerodynamics', required=('semichord', 'elastic_axis', 'dofs'))
         b = r.number(a['semichord'], 'aerodynamics.semichord', positive=True)
         ea = r.number(a['elastic_axis'], 'aerodynamics.elastic_axis')

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .cdr import decode_array
-from .errors import InputError
-from .vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR
+from ..runtime.cdr import decode_array
+from ..inputs.errors import InputError
+from ..vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR
 
 __all__ = ['BagData', 'TopicData', 'read_bag', 'analyze_bag', 'analyze_bag_report', 'bag_series',
            'recover_bag', 'CUSTOM_PREFIX']
@@ -150,7 +150,7 @@ def _bag_error(path, what):
 
 
 def _custom_data(path):
-    from . import limits, safeyaml
+    from ..inputs import limits, safeyaml
     try:
         meta = safeyaml.load_file(os.path.join(path, 'metadata.yaml'), limits.BAG_METADATA_BYTES,
                                   what='bag metadata file')
@@ -172,7 +172,7 @@ def _decode(topic, msgtype, raw, typestore):
     """Values of one topic from its serialized messages (vectorized where the layout allows)."""
     n = len(raw)
     if msgtype == _ARRAY and n:
-        # the package's own CDR reader (aeroservo_sim.cdr, checked against rclpy's): it also
+        # the package's own CDR reader (aeroservo_sim.runtime.cdr, checked against rclpy's): it also
         # takes what rclpy writes for an empty array, which rosbags refuses (a size mismatch)
         first, _, label = decode_array(raw[0], label=True)
         m = int(first.size)
@@ -464,7 +464,7 @@ def analyze_bag(path, settle_time=None, bag=None):
     InputError
         See :func:`read_bag`; also a bag without sensor messages or coordinates.
     """
-    from .analysis import summary_from_arrays
+    from ..analysis.response import summary_from_arrays
     bag = bag if bag is not None else read_bag(path)
     s = bag_series(bag)
     last = bag.status() or {}
@@ -490,16 +490,16 @@ def analyze_bag(path, settle_time=None, bag=None):
 
 
 def _region_report(bag, series, speed):
-    """The region report of :func:`aeroservo_sim.analysis.region_report` for a bag, when its
-    model file (plant_info) can be read; ``{}`` otherwise.
+    """The region report of :func:`aeroservo_sim.analysis.response.region_report` for a bag,
+    when its model file (plant_info) can be read; ``{}`` otherwise.
     """
     info = bag.plant_info or {}
     region = series.get('region')
     if region is None or not len(region) or speed is None or not info.get('model_file'):
         return {}
-    from .analysis import region_report
-    from .errors import InputError as _InputError
-    from .model import load_model
+    from ..analysis.response import region_report
+    from ..inputs.errors import InputError as _InputError
+    from ..model.schema import load_model
     try:
         model = load_model(info['model_file'])
     except _InputError:
@@ -511,7 +511,7 @@ def _region_report(bag, series, speed):
 
 def analyze_bag_report(path, settle_time=None, plot=None):
     """:func:`analyze_bag`, and with ``plot`` the figure of time histories, phase planes and
-    spectra (:func:`aeroservo_sim.plots.bag_figure`). Returns ``(summary, plant_info)``.
+    spectra (:func:`aeroservo_sim.analysis.plots.bag_figure`). Returns ``(summary, plant_info)``.
     """
     recovered = None
     if os.path.isdir(path) and not os.path.isfile(os.path.join(path, 'metadata.yaml')):
@@ -522,7 +522,7 @@ def analyze_bag_report(path, settle_time=None, plot=None):
         out['recovered'] = recovered
     info = bag.plant_info or {}
     if plot:
-        from .plots import bag_figure
+        from ..analysis.plots import bag_figure
         speed = f' at U = {out["speed"]:g} m/s' if out.get('speed') is not None else ''
         title = (f'{info.get("model", "recorded run")}{speed}: {out["regime"]}, '
                  f'{out["frequency"]:.2f} Hz  ({os.path.basename(os.path.abspath(path))}, '

@@ -1,9 +1,9 @@
 """Compiled stepping of the switched system: whole simulations in one call.
 
-:func:`run` advances a :class:`~aeroservo_sim.database.SubSystems` set over an input history
-with the semantics of :meth:`aeroservo_sim.switched.SwitchedSystem.step` applied repeatedly
+:func:`run` advances a :class:`~aeroservo_sim.model.database.SubSystems` set over an input history
+with the semantics of :meth:`aeroservo_sim.engine.switched.SwitchedSystem.step` applied repeatedly
 (region chosen from ``v = Cv x``; ``'step'`` or ``'event'`` switching) and the divergence test
-:func:`aeroservo_sim.regions.diverged`. :func:`run_many` runs a batch of cases (an
+:func:`aeroservo_sim.model.regions.diverged`. :func:`run_many` runs a batch of cases (an
 airspeed sweep) on all cores. :class:`Stepper` takes one step per call, for loops that must
 see every step (``Simulator(backend='compiled')``: the ROS plant, a closed loop in Python).
 
@@ -23,11 +23,12 @@ Scope of the compiled path
     ``numpy.ravel_multi_index``). ``scheme: interpolate`` models, ``backend='numpy'``, or a
     missing numba (``HAVE_NUMBA`` is False) use the numpy path, which is the reference
     ``SwitchedSystem`` itself plus the same divergence test and bookkeeping, so it equals
-    :func:`aeroservo_sim.simulate.simulate` with ``backend='numpy'`` exactly.
+    :func:`aeroservo_sim.engine.simulate.simulate` with ``backend='numpy'`` exactly.
 
 One definition, jitted twins
     The region lookup (``_cell``) and the divergence test (``_diverged``) are jitted twins of
-    :class:`aeroservo_sim.regions.RegionGrid` and :func:`aeroservo_sim.regions.diverged`;
+    :class:`aeroservo_sim.model.regions.RegionGrid` and
+    :func:`aeroservo_sim.model.regions.diverged`;
     ``test_kernels`` checks them against those on random and edge-case inputs.
 
 Round-off sensitivity
@@ -52,8 +53,8 @@ import weakref
 import numpy as np
 
 from . import switched as _sw
-from .regions import diverged
-from .vocabulary import BACKENDS, BATCH_BACKENDS, SWITCHING_MODES
+from ..model.regions import diverged
+from ..vocabulary import BACKENDS, BATCH_BACKENDS, SWITCHING_MODES
 
 try:  # the import guard: everything below works without numba (slowly)
     import numba

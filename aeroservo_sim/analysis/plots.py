@@ -205,9 +205,9 @@ def bag_figure(series, summary, path, title=''):
     Parameters
     ----------
     series : dict
-        :func:`aeroservo_sim.bag.bag_series` output.
+        :func:`aeroservo_sim.bags.reader.bag_series` output.
     summary : dict
-        :func:`aeroservo_sim.bag.analyze_bag` output (regime, frequency, settle time).
+        :func:`aeroservo_sim.bags.reader.analyze_bag` output (regime, frequency, settle time).
     path : str
         Output PNG (written atomically).
     """

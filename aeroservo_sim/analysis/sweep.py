@@ -5,13 +5,14 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .analysis import summarize
-from .database import RuntimeDatabase
-from .simulate import one_cycle_flap, simulate
+from .response import summarize
+from ..model.database import RuntimeDatabase
+from ..engine.simulate import one_cycle_flap, simulate
 
 __all__ = ['response_sweep', 'experiment_rms', 'EXPERIMENT_CSV']
 
-EXPERIMENT_CSV = os.path.join(os.path.dirname(__file__), 'data', 'conner1997_experiment_rms.csv')
+EXPERIMENT_CSV = os.path.join(os.path.dirname(os.path.dirname(__file__)), 'data',
+                              'conner1997_experiment_rms.csv')
 
 
 def _one_case(args):
@@ -20,7 +21,7 @@ def _one_case(args):
     db = RuntimeDatabase(model, dt, speeds=[speed])
     ctrl = None
     if controller is not None:
-        from .controllers import load_controller
+        from ..engine.controllers import load_controller
         ctrl = load_controller(controller, len(model.outputs), len(model.inputs), dt)
     result = simulate(model, speed, duration, dt, initial=initial, switching=switching,
                       disturbances=dist, database=db, controller=ctrl)
@@ -61,7 +62,7 @@ def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, freque
         One summary per speed, in the order given, with key ``speed`` added.
     """
     speeds = [float(u) for u in speeds]
-    from . import kernels
+    from ..engine import kernels
     if kernels.HAVE_NUMBA and model.scheme == 'switch' and controller is None:
         return _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching,
                                initial, processes, progress)
@@ -86,8 +87,8 @@ def response_sweep(model, speeds, duration=30.0, dt=1e-3, one_cycle=0.35, freque
 def _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching, initial,
                     processes, progress):
     """All cases in one parallel compiled kernel (numba threads over the cases)."""
-    from . import kernels
-    from .simulate import initial_state, input_rows, result_from_run
+    from ..engine import kernels
+    from ..engine.simulate import initial_state, input_rows, result_from_run
     db = RuntimeDatabase(model, dt, speeds=[])
     subs = [db.get(u) for u in speeds]
     dist = [one_cycle_flap(model, one_cycle, frequency)] if one_cycle else []

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .statespace import _aero_terms, parameter_rows
+from ..model.statespace import _aero_terms, parameter_rows
 
 __all__ = ['TrimSolution', 'free_trim', 'trim_load', 'rigid_coordinates', 'trim_case',
            'trimmed_simulation', 'trim_state']
@@ -83,7 +83,7 @@ def free_trim(model, speed, load_factor, region=None):
         Without trim columns, without a rigid-body coordinate to balance, or if no region's
         trim lies in its own region.
     """
-    from .regions import locate_region
+    from ..model.regions import locate_region
     qa, g = _columns(model, 'free_trim')
     if not speed > 0:
         raise ValueError(f'airspeed must be > 0 m/s, got {speed}')
@@ -144,7 +144,7 @@ def trimmed_simulation(model, speed, case, duration, dt=1e-3, disturbances=None,
     SimulationResult
         ``meta['trim']`` holds the load factor, alpha [rad], source and region.
     """
-    from .simulate import simulate
+    from ..engine.simulate import simulate
     x0, load, meta = trim_state(model, speed, case, source)
     res = simulate(model, speed, duration, dt, disturbances=disturbances, x0=x0,
                    trim_force=load, switching=switching, database=database, backend=backend)
@@ -165,7 +165,7 @@ def trim_state(model, speed, case, source='computed'):
     meta : dict
         ``case``, ``load_factor``, ``alpha`` [rad], ``source``.
     """
-    from .statespace import state_names
+    from ..model.statespace import state_names
     c = trim_case(model, case)
     if source == 'computed':
         t = free_trim(model, speed, c['load_factor'])

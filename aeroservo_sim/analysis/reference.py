@@ -36,7 +36,7 @@ def reference_solution(sub, x0, t_eval, u=None, rtol=1e-12, atol=1e-14, method='
     X : ndarray (len(t_eval), n_states)
     n_events : int
     """
-    from .regions import RegionGrid
+    from ..model.regions import RegionGrid
     if u is None:
         u = np.zeros(sub.B.shape[2])
     t_eval = np.asarray(t_eval, float)
@@ -119,9 +119,9 @@ def convergence_study(model, speed, dts, duration, x0=None, disturbances=None,
         ``{mode: [max error of the coordinates / their largest magnitude, per dt]}`` and
         ``'events'``: the crossings in the reference.
     """
-    from .database import build_subsystems
-    from .disturbances import input_history
-    from .switched import SwitchedSystem
+    from ..model.database import build_subsystems
+    from ..engine.disturbances import input_history
+    from ..engine.switched import SwitchedSystem
     n = model.n
     sub = build_subsystems(model, speed, min(dts))
     x0 = np.zeros(sub.n_states) if x0 is None else np.asarray(x0, float)

@@ -9,8 +9,8 @@ another dt or format version of the same model is rebuilt (or refused, with ``st
 a file that holds another model's database, or no database at all, is refused unless told to
 overwrite it (:meth:`RuntimeDatabase.open`), so nothing already written is lost. Airspeeds
 missing from the file are built on demand, so a running plant can change speed; at most
-:data:`~aeroservo_sim.limits.CACHE_SPEEDS` airspeeds (and
-:data:`~aeroservo_sim.limits.CACHE_BYTES`) are held in memory, the least recently used
+:data:`~aeroservo_sim.inputs.limits.CACHE_SPEEDS` airspeeds (and
+:data:`~aeroservo_sim.inputs.limits.CACHE_BYTES`) are held in memory, the least recently used
 dropped first (read again from the file, or rebuilt, when asked for again); the file keeps
 every airspeed it holds.
 """
@@ -25,10 +25,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import limits
+from ..inputs import limits
 from .discretize import zoh
-from .errors import DatabaseError
-from .safearrays import npz_array
+from ..inputs.errors import DatabaseError
+from ..inputs.safearrays import npz_array
 from .statespace import (aeroelastic_system, force_column, input_names, parameter_rows,
                          state_names)
 

@@ -3,7 +3,7 @@
 ``np.load`` on an .npz file reads an array when it is asked for; its size is whatever the
 array's header says, and a compressed member of a few kilobytes can claim gigabytes. Here the
 header (shape, dtype) is read and checked before the data: no Python objects (pickles are
-never loaded), a size limit (:data:`~aeroservo_sim.limits.ARRAY_BYTES`), and, where the
+never loaded), a size limit (:data:`~aeroservo_sim.inputs.limits.ARRAY_BYTES`), and, where the
 caller knows it, the exact shape. MATLAB files are checked the same way with
 ``scipy.io.whosmat`` (a cell array, a struct or text is refused before ``loadmat``). No rclpy.
 """

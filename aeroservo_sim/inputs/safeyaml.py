@@ -10,9 +10,9 @@ when installed), one event at a time, and refuses, naming the line and the field
 
 * anchors and aliases (``&name``, ``*name``) and merge keys (``<<``);
 * a duplicate key (both lines named);
-* an integer of more than :data:`~aeroservo_sim.limits.INT_DIGITS` digits;
-* more than :data:`~aeroservo_sim.limits.YAML_NODES` values or
-  :data:`~aeroservo_sim.limits.YAML_DEPTH` levels of nesting;
+* an integer of more than :data:`~aeroservo_sim.inputs.limits.INT_DIGITS` digits;
+* more than :data:`~aeroservo_sim.inputs.limits.YAML_NODES` values or
+  :data:`~aeroservo_sim.inputs.limits.YAML_DEPTH` levels of nesting;
 * a tag other than the standard scalar ones (``!!python/object``: no constructor exists);
 * a second document.
 
@@ -63,7 +63,7 @@ def read_bytes(path, limit, error=InputError, what='file'):
     limit : int
         Bytes.
     error : type, optional
-        The :class:`~aeroservo_sim.errors.InputError` subclass to raise.
+        The :class:`~aeroservo_sim.inputs.errors.InputError` subclass to raise.
     what : str, optional
         What the file is, for the message (``'model file'``).
 
@@ -132,7 +132,7 @@ def load(text, source='<yaml>', error=InputError):
     source : str, optional
         The file name, for messages.
     error : type, optional
-        The :class:`~aeroservo_sim.errors.InputError` subclass to raise.
+        The :class:`~aeroservo_sim.inputs.errors.InputError` subclass to raise.
 
     Returns
     -------

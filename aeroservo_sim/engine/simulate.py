@@ -18,12 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .controllers import check_command
-from .database import RuntimeDatabase, with_static_load
+from ..model.database import RuntimeDatabase, with_static_load
 from .disturbances import PilotInput, input_history
-from .regions import diverged
-from .statespace import static_trim
+from ..model.regions import diverged
+from ..model.statespace import static_trim
 from .switched import SwitchedSystem
-from .vocabulary import BACKENDS
+from ..vocabulary import BACKENDS
 
 __all__ = ['SimulationResult', 'Simulator', 'simulate', 'initial_state', 'one_cycle_flap',
            'input_rows', 'result_from_run', 'BACKENDS']
@@ -111,7 +111,7 @@ def input_rows(model, disturbances, sub, nsteps, dt, extra=0):
 
 
 def result_from_run(model, sub, U, out, switching, speed, dt):
-    """A :class:`SimulationResult` from a :func:`aeroservo_sim.kernels.run` result.
+    """A :class:`SimulationResult` from a :func:`aeroservo_sim.engine.kernels.run` result.
 
     ``U`` holds the inputs of every step and one more row (for the last outputs), which are
     computed here, vectorized per region.
@@ -161,7 +161,7 @@ class Simulator:
     x0 : ndarray, optional
     backend : {'auto', 'numpy', 'compiled'}
         How :meth:`step` computes: ``numpy`` is the reference (``SwitchedSystem``);
-        ``compiled`` is the numba kernel of :mod:`aeroservo_sim.kernels` (``scheme: switch``
+        ``compiled`` is the numba kernel of :mod:`aeroservo_sim.engine.kernels` (``scheme: switch``
         only), exactly the states of ``kernels.run`` and the numpy path's to round-off with
         the same regions (about 3 us per step instead of 11 on the Conner airfoil); ``auto``
         is ``compiled`` where it applies and numba is importable, else ``numpy``.
@@ -298,7 +298,7 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         Initial coordinates / rates by name, e.g. ``{'alpha': 0.035}`` [m, rad, per second].
     switching : {'event', 'step'}
     disturbances : list, optional
-        Gusts, turbulence and pilot inputs (see :mod:`aeroservo_sim.disturbances`).
+        Gusts, turbulence and pilot inputs (see :mod:`aeroservo_sim.engine.disturbances`).
     controller : object, optional
         ``reset()`` and ``step(t, y) -> u`` (one value per model input channel).
     database : RuntimeDatabase, optional
@@ -312,7 +312,7 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     backend : {'auto', 'numpy', 'compiled'}
         ``numpy``: the reference arithmetic, the :class:`Simulator` loop with
         ``SwitchedSystem`` steps. ``compiled``: the numba kernel of
-        :mod:`aeroservo_sim.kernels`, a whole run in one call without a controller, one call
+        :mod:`aeroservo_sim.engine.kernels`, a whole run in one call without a controller, one call
         per step with one (equal to the numpy loop to round-off, about 1e-13 relative, with
         the same regions). ``auto``: compiled where numba is available and the scheme is
         ``switch``, else numpy. The ROS plant node steps a :class:`Simulator` with the same

@@ -27,9 +27,9 @@ import weakref
 
 import numpy as np
 
-from . import limits, safeyaml
-from .errors import InputError
-from .regions import RegionGrid
+from ..inputs import limits, safeyaml
+from ..inputs.errors import InputError
+from ..model.regions import RegionGrid
 
 __all__ = ['ZeroController', 'GainController', 'StateSpaceController', 'ScheduledGain',
            'LoopImperfections', 'load_controller', 'check_command', 'controller_name',
@@ -226,7 +226,8 @@ def controller_name(law):
 def check_command(u, n_inputs, law, source=None):
     """The command returned by ``law.step`` as a float vector of ``n_inputs`` values.
 
-    The one check of a control law's answer, offline (:func:`aeroservo_sim.simulate.simulate`,
+    The one check of a control law's answer, offline
+    (:func:`aeroservo_sim.engine.simulate.simulate`,
     :class:`LoopImperfections`) and in the controller node.
 
     Parameters

@@ -16,12 +16,12 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from . import defaults
-from .errors import InputError
-from .runtime.domains import reserve_domain
-from .runtime.parameters import NODE_PARAMETERS
-from .runtime.runs import RunFilter, new_run_id
-from .vocabulary import END_STATES
+from .. import defaults
+from ..inputs.errors import InputError
+from ..runtime.domains import reserve_domain
+from ..runtime.parameters import NODE_PARAMETERS
+from ..runtime.runs import RunFilter, new_run_id
+from ..vocabulary import END_STATES
 
 __all__ = ['NodeProcesses', 'StatusWatcher', 'RunRequest', 'RunOutcome', 'run_graph',
            'wait_for_run', 'check_params_file', 'namespace_of', 'NODES']
@@ -202,8 +202,8 @@ class StatusWatcher:
     def __init__(self, namespace='', domain_id=None, run_id=''):
         from std_msgs.msg import String
         from std_srvs.srv import SetBool
-        from .nodes import qos
-        from .nodes.background import BackgroundNode
+        from ..nodes import qos
+        from ..nodes.background import BackgroundNode
         self._bg = BackgroundNode('aeroservo_sim_run', domain_id)
         node = self._bg.node
         self.runs = RunFilter(run_id)        # statuses of another run are counted, not used
@@ -243,7 +243,7 @@ class StatusWatcher:
         idempotent): a service is "available" as soon as the client sees it, possibly before
         the plant has matched the client's response reader, and that first answer is lost.
         """
-        from .nodes.background import call_service
+        from ..nodes.background import call_service
         response = call_service(self._pause, self._SetBool.Request(data=False), timeout,
                                 resend)
         return response is not None and response.success
@@ -310,7 +310,7 @@ def check_params_file(path):
     and the field. Parameter names are checked against the nodes' parameter tables
     (:mod:`aeroservo_sim.runtime.parameters`).
     """
-    from . import limits, safeyaml
+    from ..inputs import limits, safeyaml
     if not os.path.isfile(path):
         raise InputError('no such parameter file', path)
     data = safeyaml.load_file(path, limits.PARAMETER_FILE_BYTES, InputError, 'parameter file')
@@ -502,7 +502,7 @@ def run_graph(request, progress=None):
                                       'run_parameters': json.dumps(overrides['plant_node'])}
         # larger Fast DDS shared-memory buffers for every node: a recorder starved of CPU
         # otherwise loses samples (measured: ~180 of 60001 steps in a 60 s run)
-        from .nodes.recorder_node import fastdds_environment
+        from ..nodes.recorder_node import fastdds_environment
         env = fastdds_environment()
     with _run_domain(request.domain) as domain:
         env = dict(env or {}, ROS_DOMAIN_ID=str(domain))
@@ -528,7 +528,7 @@ def run_graph(request, progress=None):
         import shutil                   # the folder this run made, with nothing of a run in it
         shutil.rmtree(request.record, ignore_errors=True)
     elif request.record and os.path.isdir(request.record):
-        from .bag import recover_bag
+        from ..bags.reader import recover_bag
         try:                            # a recorder that died left an unfinished bag
             recovered = recover_bag(request.record)
         except InputError as exc:

@@ -17,7 +17,7 @@ __all__ = ['MIB', 'MODEL_FILE_BYTES', 'CONTROLLER_FILE_BYTES', 'PARAMETER_FILE_B
 
 MIB = 1 << 20
 
-# -- files, checked before parsing (at most limit + 1 bytes are read: /dev/zero, a pipe) ------
+# -- files, checked before parsing (at most limit + 1 bytes are read: /dev/zero, a pipe) --
 #: A YAML model file. Reading YAML takes about 2 us per value here, so 16 MB of numbers is
 #: refused by :data:`YAML_NODES` within a second; large matrices belong in an ``.npz`` file
 #: next to the model (binary, shape-checked, no YAML overhead).
@@ -35,7 +35,7 @@ ARRAY_BYTES = 256 * MIB
 #: A bag's metadata.yaml (rosbag2 writes a few kB).
 BAG_METADATA_BYTES = 16 * MIB
 
-# -- YAML (aeroservo_sim.safeyaml) ---------------------------------------------------------
+# -- YAML (aeroservo_sim.inputs.safeyaml) --
 #: Values (scalars, lists, mappings) in one document: 250 000 take ~0.5 s and ~15 MB to read;
 #: a 200-coordinate model with dense M, B and K written out in YAML has 120 000.
 YAML_NODES = 250_000
@@ -45,14 +45,14 @@ YAML_DEPTH = 64
 #: integer can be no model value (Python itself refuses int() of more than 4300 digits).
 INT_DIGITS = 309
 
-# -- expressions (aeroservo_sim.expressions) -------------------------------------------------
+# -- expressions (aeroservo_sim.inputs.expressions) --
 #: Characters of one expression string: the shipped ones have at most 20.
 EXPRESSION_CHARS = 1000
 #: Depth of its syntax tree (nested operators and calls; a sum of n terms is n deep): the
 #: evaluation recurses once per level, far below Python's limit of 1000.
 EXPRESSION_DEPTH = 100
 
-# -- model dimensions (aeroservo_sim.model) --------------------------------------------------
+# -- model dimensions (aeroservo_sim.model.schema) --
 #: Characters of the model ``name`` (shown in logs, plant_info and bags).
 NAME_CHARS = 200
 #: Generalized coordinates: modal models use tens; 500 keeps M, B, K at 2 MB each.
@@ -72,17 +72,17 @@ FLUTTER_SCAN_POINTS = 100_000
 #: at 256 MB the database of the largest allowed model still fits in memory four times.
 DATABASE_BYTES_PER_SPEED = 256 * MIB
 
-# -- run-time database (aeroservo_sim.database) ----------------------------------------------
+# -- run-time database (aeroservo_sim.model.database) --
 #: Airspeeds held in memory (least recently used dropped first; the file keeps what it has).
 CACHE_SPEEDS = 64
 #: Bytes of sub-systems held in memory (at least one airspeed is always held).
 CACHE_BYTES = 1024 * MIB
 
-# -- controllers (aeroservo_sim.controllers) -------------------------------------------------
+# -- controllers (aeroservo_sim.engine.controllers) --
 #: ``delay_steps``: 10 s at 1 kHz; a longer transport delay is no loop that can be closed.
 DELAY_STEPS = 10_000
 
-# -- command line (aeroservo_sim.cli.validators) ----------------------------------------------
+# -- command line (aeroservo_sim.cli.validators) --
 #: Steps of one offline run (duration / dt): 1e8 steps take ~15 min at 10 us per step.
 STEPS = 10 ** 8
 #: Time histories of one offline run held in memory (states, outputs, inputs per step).

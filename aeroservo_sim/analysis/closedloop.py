@@ -14,7 +14,7 @@ G. F. Franklin, J. D. Powell and M. L. Workman, Digital Control of Dynamic Syste
 """
 import numpy as np
 
-from .database import build_subsystems
+from ..model.database import build_subsystems
 from .flutter import first_instability
 
 __all__ = ['closed_loop_matrix', 'closed_loop_eigenvalues', 'closed_loop_flutter',

@@ -21,7 +21,7 @@ grid nodes at ``v[k]`` every step (clipped to the node range); ``switching`` doe
 import numpy as np
 from scipy.optimize import brentq
 
-from .regions import RegionGrid
+from ..model.regions import RegionGrid
 
 __all__ = ['SwitchedSystem', 'SWITCHING_MODES']
 
@@ -32,7 +32,7 @@ _TAYLOR_MAX = 40
 
 
 class SwitchedSystem:
-    """Steps one set of :class:`~aeroservo_sim.database.SubSystems`.
+    """Steps one set of :class:`~aeroservo_sim.model.database.SubSystems`.
 
     Parameters
     ----------

@@ -8,8 +8,8 @@ The arithmetic is in floats (IEEE doubles), so a result is always a finite real 
 error that names the expression: ``9**9**9`` overflows at once instead of computing a
 370-million-digit integer, ``(-8)**0.5`` (a complex number) and ``sqrt(-1)`` are refused, and an
 integer too large for a double is refused when it is read. An expression has at most
-:data:`~aeroservo_sim.limits.EXPRESSION_CHARS` characters and a syntax tree at most
-:data:`~aeroservo_sim.limits.EXPRESSION_DEPTH` levels deep (checked before it is evaluated,
+:data:`~aeroservo_sim.inputs.limits.EXPRESSION_CHARS` characters and a syntax tree at most
+:data:`~aeroservo_sim.inputs.limits.EXPRESSION_DEPTH` levels deep (checked before it is evaluated,
 so 100 000 chained ``+`` or unary ``-`` never reach Python's recursion limit).
 """
 import ast

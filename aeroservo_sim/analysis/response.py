@@ -196,7 +196,7 @@ def summary_from_arrays(t, signals, names, ref, status='ok', settle_time=None,
 
 
 def summarize(result, settle_time=None, unstable_regions=()):
-    """Summary of a :class:`~aeroservo_sim.simulate.SimulationResult` (``unstable_regions``:
+    """Summary of a :class:`~aeroservo_sim.engine.simulate.SimulationResult` (``unstable_regions``:
     see :func:`summary_from_arrays`).
     """
     n = len(result.coordinates)

@@ -54,8 +54,8 @@ class RegionGrid:
 
     @classmethod
     def of(cls, model_or_subsystems):
-        """The grid of a :class:`~aeroservo_sim.model.Model` or
-        :class:`~aeroservo_sim.database.SubSystems`.
+        """The grid of a :class:`~aeroservo_sim.model.schema.Model` or
+        :class:`~aeroservo_sim.model.database.SubSystems`.
         """
         obj = model_or_subsystems
         if hasattr(obj, 'nonlinear_parameters'):

@@ -1,0 +1,24 @@
+"""The model: sub-linear systems indexed by nonlinear parameters, and their discrete database.
+
+This package answers "where is the model assembled": the model file read into dataclasses
+(``schema``), each sub-system's continuous state space (``statespace``, Chen & Sulaeman
+eq. 2-4), its zero-order-hold discretization (``discretize``, eq. 5) and the run-time
+database of the preface phase (``database``, sec. III), with the grid of nonlinear
+parameters that says which region a state is in (``regions``).
+
+Modules
+-------
+schema
+    The model file (YAML plus arrays) read into :class:`schema.Model`.
+statespace
+    The continuous state space of one region at one airspeed.
+discretize
+    Zero-order hold by one block matrix exponential.
+database
+    :class:`database.RuntimeDatabase`: every region's discrete matrices, per airspeed, on disk.
+regions
+    :class:`regions.RegionGrid`: region lookup, boundary crossing and divergence.
+
+Entry point: :func:`schema.load_model`, then :class:`database.RuntimeDatabase`.
+Imports no rclpy, nothing of the engine or the analysis.
+"""
