@@ -12,7 +12,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 REQUIREMENTS := requirements-$(ROS_DISTRO).txt
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test test-core lint demo bench docs clean
 
 $(STAMP): setup.py $(REQUIREMENTS) package.xml
 	@test -f $(REQUIREMENTS) || { echo "no $(REQUIREMENTS): ROS_DISTRO is kilted or jazzy"; exit 2; }
@@ -30,11 +30,26 @@ lint: $(STAMP)
 test: lint
 	$(BIN)/python -m pytest -q -rs test $(PYTEST_ARGS)
 
+# The fast tier: the numerics without lint, DDS, clusters, fuzzing or child processes (in
+# seconds; test/conftest.py fails a test that starts a child process without its marker).
+test-core: $(STAMP)
+	AEROSERVO_TIER=core $(BIN)/python -m pytest -q -rs test $(PYTEST_ARGS)
+
 demo: $(STAMP)
 	$(BIN)/aeroservo-sim demo --case $(or $(CASE),conner) --duration $(or $(DURATION),10)
 
 bench: $(STAMP)
 	$(BIN)/python bench/run.py
 
+# The documentation site (Sphinx, myst-parser, numpydoc: setup.py's extra 'docs'), warnings as
+# errors: a broken internal link or cross-reference fails it. Open docs/_build/html/index.html.
+DOCS_STAMP := $(VENV)/.docs-installed
+$(DOCS_STAMP): $(STAMP) setup.py
+	$(BIN)/pip install -q -e '.[docs]'
+	touch $(DOCS_STAMP)
+
+docs: $(DOCS_STAMP)
+	$(BIN)/sphinx-build -W --keep-going -b html docs docs/_build/html
+
 clean:
-	rm -rf .venv .venv-* out
+	rm -rf .venv .venv-* out docs/_build docs/reference/api

@@ -29,9 +29,11 @@ setup(
     install_requires=['setuptools', 'numpy', 'scipy', 'pyyaml', 'matplotlib', 'rosbags'],
     # optional features, each installed by `make test`: the compiled kernel (numba); the ZAERO /
     # Nastran importer's doublet-lattice aerodynamics (panelaero); studies (Dask distributed
-    # runs the cases on all cores or on a cluster; pyarrow writes and reads the Parquet table)
+    # runs the cases on all cores or on a cluster; pyarrow writes and reads the Parquet table);
+    # and, by `make docs`, the documentation site (Sphinx with Markdown pages and numpydoc)
     extras_require={'test': ['pytest', 'hypothesis', 'ruff>=0.17,<0.18'], 'fast': ['numba'],
-                    'zaero': ['panelaero'], 'study': ['dask', 'distributed', 'pyarrow']},
+                    'zaero': ['panelaero'], 'study': ['dask', 'distributed', 'pyarrow'],
+                    'docs': ['sphinx>=7,<9', 'myst-parser>=3,<5', 'numpydoc>=1.6,<2']},
     zip_safe=True,
     maintainer='aeroservo_sim developers',
     maintainer_email='dev@aeroservo-sim.invalid',

@@ -6,9 +6,10 @@ model's ``initial`` entry; at rest without one) and the airspeed (the model's ``
 Everything else is here. ``test_defaults`` checks that the shipped parameter file and the
 node parameters agree with these values.
 """
+import numpy as np
 
 __all__ = ['DT', 'SWITCHING', 'BACKEND', 'MODE', 'RUN_DURATION', 'GUST_LENGTH', 'GUST_DELAY',
-           'SETTLE']
+           'SETTLE', 'FLUTTER_SPEEDS']
 
 #: Time step [s] of the discrete system (the seed's 1 ms).
 DT = 1e-3
@@ -34,3 +35,9 @@ GUST_DELAY = 1.0
 
 #: Start of the settled part of a response for RMS and classification: None = the second half.
 SETTLE = None
+
+#: Airspeeds [m/s] of a flutter scan when neither the command (``flutter --speeds``) nor the
+#: model (``flight.flutter_scan``) gives them: 1 to 60 m/s in steps of 0.25 m/s. Read-only
+#: (shared by every scan).
+FLUTTER_SPEEDS = np.arange(1.0, 60.0 + 1e-9, 0.25)
+FLUTTER_SPEEDS.flags.writeable = False

@@ -7,7 +7,7 @@ bag agree. This module imports nothing.
 
 __all__ = ['MODES', 'SWITCHING_MODES', 'BACKENDS', 'BATCH_BACKENDS', 'RELIABILITIES',
            'RUN_STATES', 'END_STATES', 'RUN_STATUS', 'CUSTOM_PREFIX', 'STORAGES',
-           'RECORDING_SIDECAR']
+           'RECORDING_SIDECAR', 'TRIM_SOURCES']
 
 #: How the plant node steps: ``realtime`` (1/dt of wall time), ``lockstep`` (each step waits
 #: for the controller's command), ``freerun`` (as fast as possible, no controller).
@@ -50,3 +50,7 @@ RECORDING_SIDECAR = 'aeroservo_recording.json'
 
 #: Bag storage plugins the recorder writes.
 STORAGES = ('mcap', 'sqlite3')
+
+#: The trimmed state a run starts from: ``computed`` at the run's airspeed, or the trim case's
+#: stored vector (``deck``).
+TRIM_SOURCES = ('computed', 'deck')

@@ -208,6 +208,7 @@ _IDS = ([c[0] for s in ('models', 'controllers', 'parameters', 'generated') for 
         + [' '.join(a) for a, _ in EXPECTED['options']])
 
 
+@pytest.mark.process
 @pytest.mark.parametrize('case', _IDS)
 def test_every_case_ends_in_one_line_within_seconds_and_bounded_memory(guarded, case):
     r = guarded[case]

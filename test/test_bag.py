@@ -1,4 +1,4 @@
-"""Recording (recorder_node) and analysis from bags (aeroservo_sim.bags.reader, ``analyze``).
+"""Recording (recorder_node) and analysis from bags (aeroservo_sim.bags, ``analyze``).
 
 Real processes over real DDS on an isolated domain (aeroservo_sim.testing.ros).  The graph is
 started by hand (plant paused, controller, recorder), and the plant is unpaused once the
@@ -193,7 +193,8 @@ def test_analyze_cli_rejects_non_bags(tmp_path):
 
 def test_corrupt_and_incomplete_bags_are_input_errors(lockstep_bag, tmp_path):
     import shutil
-    from aeroservo_sim.bags.reader import analyze_bag, read_bag
+    from aeroservo_sim.bags.reader import read_bag
+    from aeroservo_sim.bags.report import analyze_bag
     from aeroservo_sim.inputs.errors import InputError
     out, _, _ = lockstep_bag
     bad = tmp_path / 'truncated'
@@ -231,7 +232,8 @@ def test_existing_bag_folder_is_not_overwritten(ros_domain, tmp_path):
 @pytest.mark.parametrize('storage, how', [('mcap', 'sigint_all'), ('sqlite3', 'sigint_all'),
                                           ('mcap', 'plant_killed_then_sigterm')])
 def test_interrupted_run_leaves_a_readable_bag(ros_domain, tmp_path, storage, how):
-    from aeroservo_sim.bags.reader import analyze_bag, read_bag
+    from aeroservo_sim.bags.reader import read_bag
+    from aeroservo_sim.bags.report import analyze_bag
     out = tmp_path / 'cut.bag'
     with Probe(ros_domain) as probe:
         rstatus = probe.subscribe(String, 'recorder_status', qos.METADATA)

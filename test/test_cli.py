@@ -8,6 +8,7 @@ import pytest
 from aeroservo_sim.testing import CONNER, SOURCE_ROOT as ROOT, cli
 
 
+@pytest.mark.process
 def test_flutter_json_and_plot(tmp_path):
     png = tmp_path / 'flutter.png'
     p = cli('flutter', '--model', CONNER, '--json', '--plot', str(png))
@@ -21,6 +22,7 @@ def test_flutter_json_and_plot(tmp_path):
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
 
 
+@pytest.mark.process
 def test_flutter_parameter_sweep_json(tmp_path):
     p = cli('flutter', '--model', CONNER, '--sweep', 'K_beta=1.0:1.6:4', '--json',
             '--plot', str(tmp_path / 'k.png'))
@@ -31,6 +33,7 @@ def test_flutter_parameter_sweep_json(tmp_path):
     assert set(out['points'][0]) == {'value', 'flutter_speed', 'flutter_frequency'}
 
 
+@pytest.mark.process
 def test_simulate_json_keys_out_file_and_plot(tmp_path):
     csv = tmp_path / 'run.csv'
     p = cli('simulate', '--model', CONNER, '--speed', '17.447', '--duration', '4',
@@ -46,6 +49,7 @@ def test_simulate_json_keys_out_file_and_plot(tmp_path):
     assert data['alpha'][0] == pytest.approx(0.01)
 
 
+@pytest.mark.process
 def test_simulate_text_says_the_regions_growth_is_its_linear_systems():
     # the LCO at 20 m/s ends in the freeplay region, whose linear system is unstable at that
     # speed; the switching bounds it, so the text must not call the run unstable, only the
@@ -71,6 +75,7 @@ def test_simulate_text_says_the_regions_growth_is_its_linear_systems():
     (['sweep', '--speeds', '1:2'], 'START:STOP:N'),
     (['simulate', '--model', 'nope.yaml', '--speed', '10', '--duration', '1'], 'nope.yaml'),
 ])
+@pytest.mark.process
 def test_bad_arguments_exit_2_without_traceback(args, needle):
     p = cli(*args)
     assert p.returncode == 2
@@ -78,6 +83,7 @@ def test_bad_arguments_exit_2_without_traceback(args, needle):
     assert 'Traceback' not in p.stderr
 
 
+@pytest.mark.process
 def test_failed_run_leaves_no_partial_output(tmp_path):
     out = tmp_path / 'run.csv'
     p = cli('simulate', '--model', CONNER, '--speed', '10', '--duration', '1',
@@ -87,6 +93,7 @@ def test_failed_run_leaves_no_partial_output(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+@pytest.mark.process
 def test_sweep_relative_json(tmp_path):
     p = cli('sweep', '--model', CONNER, '--speeds', '0.15:0.75:3', '--relative', '--duration',
             '20', '--json', '--plot', str(tmp_path / 'fig7.png'))

@@ -136,6 +136,7 @@ def test_controller_file_errors_name_file_and_field(tmp_path):
         load_controller('no_such_module:Law', 4, 1, 1e-3)
 
 
+@pytest.mark.process
 def test_cli_flutter_and_simulate_accept_the_controller():
     from aeroservo_sim.testing import cli
     p = cli('flutter', '--model', ACTUATED, '--controller', LQG, '--speeds', '5:40:71',

@@ -26,8 +26,11 @@ from aeroservo_sim.inputs import safeyaml
 from aeroservo_sim.engine.controllers import load_controller
 from aeroservo_sim.inputs.errors import InputError
 from aeroservo_sim.inputs.expressions import evaluate
-from aeroservo_sim.model.schema import Model, load_model, model_from_dict
+from aeroservo_sim.model.schema import load_model, model_from_dict
+from aeroservo_sim.model.system import Model
 from aeroservo_sim.testing import CONNER
+
+pytestmark = [pytest.mark.fuzz, pytest.mark.process]
 
 #: examples per property (FUZZ_EXAMPLES=2000 for a longer search; ~40 s)
 EXAMPLES = int(os.environ.get('FUZZ_EXAMPLES', 100))

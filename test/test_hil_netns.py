@@ -37,6 +37,8 @@ from aeroservo_sim.testing.netns import LOOP_PRIORITY, HilBench, unavailable
 from aeroservo_sim.testing import python_cmd, wait_for
 from aeroservo_sim.testing.ros import isolated_domain
 
+pytestmark = [pytest.mark.ros, pytest.mark.process]
+
 DT = 1e-3
 G = [[0.0, -0.8, -0.3, 0.0]]        # the gain law of test_nodes [N m/rad]
 ACTUATED = os.path.join(ROOT, 'config', 'models', 'conner_actuated.yaml')

@@ -204,6 +204,7 @@ def test_numpy_backend_equals_reference_exactly(conner, db, flap, speed):
     assert (kernels.STATUS_NAMES[status], last, events) == (ref.status, ref.steps, ref.events)
 
 
+@pytest.mark.process
 def test_fallback_without_numba():
     """With numba unimportable the module imports, reports it and runs the Python path."""
     code = r'''
@@ -235,7 +236,8 @@ print('FALLBACK-OK')
 
 
 @needs_numba
-@pytest.mark.parametrize('backend', ['threads', 'processes', 'serial'])
+@pytest.mark.parametrize('backend', [
+    'threads', pytest.param('processes', marks=pytest.mark.process), 'serial'])
 def test_run_many_equals_run(conner, db, flap, backend):
     speeds = [6.453, 17.447, 25.0, 10.3]
     subs = [db.get(u) for u in speeds]

@@ -10,6 +10,8 @@ import pytest
 
 from aeroservo_sim.testing import SOURCE_ROOT
 
+pytestmark = [pytest.mark.lint, pytest.mark.process]
+
 
 def _ruff():
     # the ruff of this interpreter's environment first: `make test` runs the venv's python

@@ -13,6 +13,8 @@ import pytest
 from aeroservo_sim.runtime.shm import SHM_DIR, main, sweep_zombie_segments
 from aeroservo_sim.testing import SOURCE_ROOT
 
+pytestmark = [pytest.mark.ros, pytest.mark.process]
+
 HEX = '0123456789abcdef'
 
 

@@ -327,6 +327,7 @@ def local_run(tmp_path_factory):
     return spec, report, read_table(str(folder / 'out'))
 
 
+@pytest.mark.cluster
 @needs_dask
 def test_local_cluster(local_run):
     from aeroservo_sim.study.runner import run_cases
@@ -349,6 +350,7 @@ def test_local_cluster(local_run):
     assert set(table.column('seed').to_pylist()) == {42}
 
 
+@pytest.mark.cluster
 @needs_dask
 def test_second_run_computes_nothing(local_run, tmp_path):
     from aeroservo_sim.study.engine import StudyEngine
@@ -394,6 +396,7 @@ def dask_cluster(tmp_path_factory):
                 p.kill()
 
 
+@pytest.mark.cluster
 @needs_dask
 def test_cluster_by_address(local_run, dask_cluster, tmp_path):
     from aeroservo_sim.study.results import read_table
@@ -409,6 +412,7 @@ def test_cluster_by_address(local_run, dask_cluster, tmp_path):
     assert rows_equal(read_table(str(tmp_path / 'out')), local_run[2])
 
 
+@pytest.mark.cluster
 @needs_dask
 def test_cluster_worker_killed_mid_study(local_run, dask_cluster, tmp_path):
     from aeroservo_sim.study.results import read_table
@@ -436,6 +440,8 @@ def test_cluster_worker_killed_mid_study(local_run, dask_cluster, tmp_path):
     assert rows_equal(read_table(str(tmp_path / 'out')), local_run[2])
 
 
+@pytest.mark.process
+@pytest.mark.cluster
 @needs_dask
 @pytest.mark.parametrize('stop', [signal.SIGINT, signal.SIGTERM], ids=['ctrl-c', 'sigterm'])
 def test_interrupt_and_resume(local_run, tmp_path, stop):
@@ -494,6 +500,7 @@ def test_exceedance():
     assert prob.tolist() == [1.0, 0.75, 0.5, 0.25]
 
 
+@pytest.mark.cluster
 @needs_dask
 def test_study_figures(local_run, tmp_path):
     from aeroservo_sim.study.plots import study_figure

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from .. import defaults
 from ..model.statespace import aeroelastic_system
 
 __all__ = ['FlutterResult', 'eigenvalues', 'growth_rate', 'RIGID_BODY_TOLERANCE',
@@ -141,7 +142,8 @@ def flutter_analysis(model, speeds=None, regions=None):
     ----------
     model : Model
     speeds : array_like, optional
-        Increasing airspeeds [m/s] to scan; default 1 to 60 m/s in 0.25 m/s steps.
+        Increasing airspeeds [m/s] to scan; default :data:`aeroservo_sim.defaults.FLUTTER_SPEEDS`
+        (1 to 60 m/s in 0.25 m/s steps).
     regions : list of int, optional
         Which regions (default all).
 
@@ -149,7 +151,7 @@ def flutter_analysis(model, speeds=None, regions=None):
     -------
     list of FlutterResult
     """
-    speeds = np.arange(1.0, 60.0 + 1e-9, 0.25) if speeds is None else np.asarray(speeds, float)
+    speeds = defaults.FLUTTER_SPEEDS if speeds is None else np.asarray(speeds, float)
     if speeds.ndim != 1 or speeds.size < 2 or np.any(np.diff(speeds) <= 0) or speeds[0] <= 0:
         raise ValueError('speeds must be positive and strictly increasing (at least two)')
     out = []
@@ -182,7 +184,7 @@ def parameter_sweep(model, name, values, speeds=None, region=None, progress=None
     list of dict
         ``{'value', 'flutter_speed', 'flutter_frequency'}`` per value.
     """
-    speeds = np.arange(1.0, 60.0 + 1e-9, 0.25) if speeds is None else np.asarray(speeds, float)
+    speeds = defaults.FLUTTER_SPEEDS if speeds is None else np.asarray(speeds, float)
     region = model.nominal_region if region is None else region
     points = []
     for i, v in enumerate(values):

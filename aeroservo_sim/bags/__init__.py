@@ -3,9 +3,16 @@
 Modules
 -------
 reader
-    Read a bag's topics and metadata, align them by step, analyze and recover a bag whose
-    metadata is missing.
+    Open a bag: its topics (times, values, channel names) and metadata (:func:`read_bag`).
+align
+    The per-step series of a bag aligned by step: the analysis inputs (:func:`bag_series`).
+report
+    The summary of a recorded run, as ``aeroservo-sim simulate --json`` (:func:`analyze_bag`),
+    and the report of ``aeroservo-sim analyze`` (:func:`analyze_bag_report`).
+recovery
+    Rebuild a complete bag from a recording that ended without its metadata
+    (:func:`recover_bag`).
 
-Entry point: :func:`reader.analyze_bag_report`. Imports no rclpy (the ``rosbags`` package
+Entry point: :func:`report.analyze_bag_report`. Imports no rclpy (the ``rosbags`` package
 reads the files).
 """

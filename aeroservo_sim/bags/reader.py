@@ -1,4 +1,4 @@
-"""Read and analyze the rosbag2 folders written by ``recorder_node`` (no ROS needed).
+"""Read the rosbag2 folders written by ``recorder_node``: topics and metadata (no ROS needed).
 
 Reading uses the pure-Python ``rosbags`` library only (no rclpy), so bags can be analyzed on a
 machine without ROS 2.
@@ -12,10 +12,9 @@ same bytes: the plant's resend of its first lockstep request) are dropped and co
 Commands (``actuator_command``, ``gust``, ``pilot_command``) come from other processes and
 are stamped with the latest ``/clock`` at their arrival: the stamp may be one step late.
 
-:func:`analyze_bag` computes the same summary as ``aeroservo-sim simulate --json`` from the
-recorded sensors: the coordinates are the displacement sensors named like the model's
-coordinates, the reference signal is the first nonlinear parameter, region switches come from
-the ``region`` topic.
+The analysis of a bag is :mod:`aeroservo_sim.bags.report`, the per-step series it reads
+:mod:`aeroservo_sim.bags.align`, the recovery of an unfinished one
+:mod:`aeroservo_sim.bags.recovery`.
 """
 import json
 import os
@@ -25,10 +24,9 @@ import numpy as np
 
 from ..runtime.cdr import decode_array
 from ..inputs.errors import InputError
-from ..vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR
+from ..vocabulary import CUSTOM_PREFIX
 
-__all__ = ['BagData', 'TopicData', 'read_bag', 'analyze_bag', 'analyze_bag_report', 'bag_series',
-           'recover_bag', 'CUSTOM_PREFIX']
+__all__ = ['BagData', 'TopicData', 'read_bag', 'bag_error']
 
 _ARRAY = 'std_msgs/msg/Float64MultiArray'
 # Topics of the plant, whose exact duplicates (same stamp and bytes) are resends of a lockstep
@@ -145,7 +143,8 @@ class BagData:
 
 
 # -- reading -------------------------------------------------------------------------------
-def _bag_error(path, what):
+def bag_error(path, what):
+    """The :class:`~aeroservo_sim.inputs.errors.InputError` of a bag, naming its folder or file."""
     return InputError(what, str(path))
 
 
@@ -156,7 +155,7 @@ def _custom_data(path):
                                   what='bag metadata file')
         info = meta['rosbag2_bagfile_information']
     except Exception as exc:  # unreadable YAML: the Reader reports it
-        raise _bag_error(path, f'unreadable metadata.yaml: {exc}') from None
+        raise bag_error(path, f'unreadable metadata.yaml: {exc}') from None
     custom = info.get('custom_data') if isinstance(info, dict) else None
     return {str(k): str(v) for k, v in (custom or {}).items()}, info
 
@@ -231,11 +230,11 @@ def read_bag(path):
     from rosbags.typesys import Stores, get_typestore
     path = os.fspath(path)
     if not os.path.exists(path):
-        raise _bag_error(path, 'no such bag folder')
+        raise bag_error(path, 'no such bag folder')
     if not os.path.isdir(path):
-        raise _bag_error(path, 'not a bag folder (give the folder that holds metadata.yaml)')
+        raise bag_error(path, 'not a bag folder (give the folder that holds metadata.yaml)')
     if not os.path.isfile(os.path.join(path, 'metadata.yaml')):
-        raise _bag_error(path, 'not a rosbag2 folder: no metadata.yaml (an unfinished '
+        raise bag_error(path, 'not a rosbag2 folder: no metadata.yaml (an unfinished '
                                'recording, or not a bag)')
     custom, info = _custom_data(path)
     typestore = get_typestore(Stores.ROS2_KILTED)
@@ -252,7 +251,7 @@ def read_bag(path):
     except InputError:
         raise
     except Exception as exc:  # rosbags raises ReaderError, struct.error, sqlite3 errors, ...
-        raise _bag_error(path, f'unreadable or corrupt bag ({type(exc).__name__}: {exc})') \
+        raise bag_error(path, f'unreadable or corrupt bag ({type(exc).__name__}: {exc})') \
             from None
     # a graph in a namespace (run --namespace NS) records /NS/sensors, /NS/clock, ...: the
     # topics are keyed without it, as for a graph without one
@@ -294,9 +293,9 @@ def read_bag(path):
         try:
             values, channels = _decode(topic, types[topic], msgs, typestore)
         except InputError as exc:
-            raise _bag_error(path, exc.message) from None
+            raise bag_error(path, exc.message) from None
         except Exception as exc:
-            raise _bag_error(path, f'cannot decode the messages on {topic} '
+            raise bag_error(path, f'cannot decode the messages on {topic} '
                                    f'({type(exc).__name__}: {exc})') from None
         topics[key_of(topic)] = TopicData(topic, types[topic], st * 1e-9, st, values,
                                           channels, int((~keep).sum()))
@@ -332,368 +331,3 @@ def read_bag(path):
     return BagData(path, str(info.get('storage_identifier', '')), topics, plant_info,
                    run_parameters, custom, counts)
 
-
-# -- analysis -------------------------------------------------------------------------------
-def _aligned(base, other):
-    """Indices (into base, into other) of the samples with equal stamps."""
-    _, ib, io = np.intersect1d(base.stamps, other.stamps, assume_unique=False,
-                               return_indices=True)
-    return ib, io
-
-
-def bag_series(bag):
-    """The analysis inputs of a bag: time, coordinates, reference, region, rates.
-
-    Returns
-    -------
-    dict
-        ``t`` (N,) [s], ``names`` (coordinates), ``units`` {name: unit}, ``signals`` (N, m),
-        ``ref`` (N,) and ``ref_name``, ``region`` (N,) or None, ``region_names``,
-        ``rates`` {name: (N,)} (from the recorded state if any, else numerical derivatives),
-        The signals are the sensors named like the model's coordinates (displacements), or
-        every sensor where none is (loads and accelerations, as the strut-braced wing's).
-        ``dt``, ``time_axis`` ('stamps' or 'samples').
-
-    Raises
-    ------
-    InputError
-        No sensor messages, or no coordinates among the sensors.
-    """
-    path = bag.path
-    if 'sensors' not in bag.topics:
-        raise _bag_error(path, 'the bag has no sensors topic (/sensors); recorded topics: '
-                               + ', '.join(sorted(bag.topics)))
-    sensors = bag.topics['sensors']
-    if len(sensors) < 4:
-        raise _bag_error(path, f'the bag has {len(sensors)} sensor message(s) on /sensors; '
-                               'at least 4 are needed for an analysis')
-    info = bag.plant_info
-    if not info:
-        raise _bag_error(path, 'the bag has no plant_info (sensor kinds and the model\'s '
-                               'coordinates are unknown)')
-    kinds = {s['name']: s.get('kind') for s in info.get('sensors', [])}
-    sensor_units = {s['name']: s.get('unit', '') for s in info.get('sensors', [])}
-    coords = [c['name'] for c in info.get('coordinates', [])]
-    units = {c['name']: c.get('unit', '') for c in info.get('coordinates', [])}
-    names = [c for c in coords if c in sensors.channels and kinds.get(c) == 'displacement']
-    if not names:        # sensors that are not coordinates (loads, accelerations): those
-        names = list(sensors.channels)
-    if not names:
-        raise _bag_error(path, f'the sensors have no channel names (model coordinates '
-                               f'{coords})')
-    units = {n: units.get(n) or sensor_units.get(n, '') for n in names}
-    dt = float(info.get('dt') or 0) or None
-    if bag.time_source == 'sim':
-        t = sensors.t
-        time_axis = 'stamps'
-    else:   # realtime: wall-clock stamps jitter; the plant publishes once per step
-        t = np.arange(len(sensors)) * (dt or float(np.median(np.diff(sensors.t))))
-        time_axis = 'samples'
-    if dt is None:
-        dt = float(np.median(np.diff(t)))
-    signals = np.column_stack([sensors.channel(n) for n in names])
-    ref, ref_name = signals[:, 0], names[0]
-    params = bag.topics.get('nonlinear_parameters')
-    if params is not None and len(params) and params.values.shape[1]:
-        if time_axis == 'stamps':
-            ib, ip = _aligned(sensors, params)
-        else:
-            ib = ip = np.arange(min(len(sensors), len(params)))
-        if len(ib) >= 4:
-            keep = ib
-            t, signals = t[keep], signals[keep]
-            ref = params.values[ip, 0]
-            ref_name = params.channels[0] if params.channels else 'nonlinear parameter 0'
-            sensors_idx = keep
-        else:
-            sensors_idx = np.arange(len(sensors))
-    else:
-        sensors_idx = np.arange(len(sensors))
-    region = None
-    reg = bag.topics.get('region')
-    if reg is not None and len(reg):
-        if time_axis == 'stamps':
-            _, ir, ia = np.intersect1d(sensors.stamps[sensors_idx], reg.stamps,
-                                       return_indices=True)
-            if len(ir) == len(sensors_idx):
-                region = reg.values[ia]
-        elif len(reg) >= len(sensors_idx):
-            region = reg.values[:len(sensors_idx)]
-    rates = {}
-    state = bag.topics.get('state')
-    if state is not None and len(state) and time_axis == 'stamps':
-        _, ir, ia = np.intersect1d(sensors.stamps[sensors_idx], state.stamps,
-                                   return_indices=True)
-        if len(ir) == len(sensors_idx):
-            for n in names:
-                if f'{n}_dot' in state.channels:
-                    rates[n] = state.channel(f'{n}_dot')[ia]
-    for i, n in enumerate(names):
-        if n not in rates:
-            rates[n] = np.gradient(signals[:, i], t)
-    return {'t': t, 'names': names, 'units': units, 'signals': signals, 'ref': ref,
-            'ref_name': ref_name, 'region': region,
-            'region_names': list(info.get('regions', [])), 'rates': rates, 'dt': dt,
-            'time_axis': time_axis}
-
-
-def analyze_bag(path, settle_time=None, bag=None):
-    """Summary of a recorded run, with the keys of ``aeroservo-sim simulate --json``.
-
-    Parameters
-    ----------
-    path : str or path-like
-        The bag folder.
-    settle_time : float, optional
-        Start of the settled part [s] (default: the second half of the run).
-    bag : BagData, optional
-        An already read bag (then ``path`` is only used in messages).
-
-    Returns
-    -------
-    dict
-        ``regime``, ``rms`` (by coordinate name, in the coordinate's unit), ``frequency``
-        [Hz], ``steps``, ``settle_time``, ``harmonic_fraction``, ``periodic_misfit``,
-        ``region_switches``, ``status`` (as ``summary_from_arrays``), and ``speed``, ``dt``,
-        ``switching``, ``events`` (None: not recorded), ``diverged_at``; plus ``bag``,
-        ``model_hash``, ``reference``, ``messages`` (per topic), ``duplicates``,
-        ``time_axis``.
-
-    Raises
-    ------
-    InputError
-        See :func:`read_bag`; also a bag without sensor messages or coordinates.
-    """
-    from ..analysis.response import summary_from_arrays
-    bag = bag if bag is not None else read_bag(path)
-    s = bag_series(bag)
-    last = bag.status() or {}
-    status = 'diverged' if last.get('state') == 'diverged' else 'ok'
-    rp = bag.run_parameters
-    speed = last.get('speed', rp.get('speed'))
-    regions = _region_report(bag, s, speed)
-    summary = summary_from_arrays(s['t'], s['signals'], s['names'], s['ref'], status,
-                                  settle_time, s['region'],
-                                  regions.pop('unstable_regions', ()))
-    out = summary.as_dict()
-    out.update(regions)
-    out.update({
-        'speed': None if speed is None else float(speed), 'dt': s['dt'],
-        'switching': rp.get('switching', 'event'), 'events': None,
-        'diverged_at': float(last['sim_time']) if status == 'diverged' else None,
-        'bag': os.path.abspath(bag.path), 'model_hash': bag.model_hash,
-        'reference': s['ref_name'], 'time_axis': s['time_axis'],
-        'messages': {k.lstrip('/'): v for k, v in bag.message_counts.items()},
-        'duplicates': {k: v.duplicates for k, v in bag.topics.items() if v.duplicates},
-    })
-    return out
-
-
-def _region_report(bag, series, speed):
-    """The region report of :func:`aeroservo_sim.analysis.response.region_report` for a bag,
-    when its model file (plant_info) can be read; ``{}`` otherwise.
-    """
-    info = bag.plant_info or {}
-    region = series.get('region')
-    if region is None or not len(region) or speed is None or not info.get('model_file'):
-        return {}
-    from ..analysis.response import region_report
-    from ..inputs.errors import InputError as _InputError
-    from ..model.schema import load_model
-    try:
-        model = load_model(info['model_file'])
-    except _InputError:
-        return {}
-    if model.content_hash != info.get('model_hash'):
-        return {}                        # the file has changed since: no claim about it
-    return region_report(model, series['t'], np.asarray(region, int), float(speed))
-
-
-def analyze_bag_report(path, settle_time=None, plot=None):
-    """:func:`analyze_bag`, and with ``plot`` the figure of time histories, phase planes and
-    spectra (:func:`aeroservo_sim.analysis.plots.bag_figure`). Returns ``(summary, plant_info)``.
-    """
-    recovered = None
-    if os.path.isdir(path) and not os.path.isfile(os.path.join(path, 'metadata.yaml')):
-        recovered = recover_bag(path)     # an unfinished recording (a SIGKILLed recorder)
-    bag = read_bag(path)
-    out = analyze_bag(path, settle_time, bag=bag)
-    if recovered is not None:
-        out['recovered'] = recovered
-    info = bag.plant_info or {}
-    if plot:
-        from ..analysis.plots import bag_figure
-        speed = f' at U = {out["speed"]:g} m/s' if out.get('speed') is not None else ''
-        title = (f'{info.get("model", "recorded run")}{speed}: {out["regime"]}, '
-                 f'{out["frequency"]:.2f} Hz  ({os.path.basename(os.path.abspath(path))}, '
-                 f'{out["steps"]} steps, model {out.get("model_hash") or "?"})')
-        bag_figure(bag_series(bag), out, plot, title)
-    return out, info
-
-
-# -- recovery of an unfinished recording ----------------------------------------------------
-def _mcap_records(data):
-    """``(opcode, content)`` of the records of an mcap file (chunks opened) up to the first
-    truncated one: what a recorder killed before its summary left.
-    """
-    import struct
-    import zlib
-    out = []
-
-    def records(buf, pos, end):
-        while pos + 9 <= end:
-            op = buf[pos]
-            length = struct.unpack_from('<Q', buf, pos + 1)[0]
-            if pos + 9 + length > end:
-                return                                   # truncated: the end of the recording
-            yield op, bytes(buf[pos + 9:pos + 9 + length])
-            pos += 9 + length
-    magic = b'\x89MCAP0\r\n'
-    if not data.startswith(magic):
-        raise ValueError('not an mcap file (no magic)')
-    for op, body in records(data, len(magic), len(data)):
-        if op != 0x06:                                   # not a chunk
-            out.append((op, body))
-            continue
-        ulen = struct.unpack_from('<Q', body, 16)[0]
-        crc = struct.unpack_from('<I', body, 24)[0]
-        clen = struct.unpack_from('<I', body, 28)[0]
-        compression = body[32:32 + clen].decode()
-        rlen = struct.unpack_from('<Q', body, 32 + clen)[0]
-        inner = body[40 + clen:40 + clen + rlen]
-        if compression:
-            from rosbags.rosbag2.storage_mcap import DECOMPRESSORS   # (rosbags' own)
-            if compression not in DECOMPRESSORS:
-                raise ValueError(f'chunk compression {compression!r} is not supported')
-            inner = DECOMPRESSORS[compression](inner, ulen)
-        if len(inner) != ulen or (crc and zlib.crc32(inner) != crc):
-            break                                        # a damaged chunk: stop before it
-        out.extend(records(inner, 0, len(inner)))
-    return out
-
-
-def _mcap_contents(path):
-    """Connections ``{id: (topic, msgtype, qos)}`` and messages ``[(id, stamp, data)]``."""
-    import struct
-    from rosbags.rosbag2.metadata import parse_qos
-
-    def string(b, pos):
-        n = struct.unpack_from('<I', b, pos)[0]
-        return b[pos + 4:pos + 4 + n].decode(), pos + 4 + n
-    with open(path, 'rb') as f:
-        data = f.read()
-    schemas, channels, messages = {}, {}, []
-    for op, body in _mcap_records(data):
-        if op == 0x03:                                   # schema
-            sid = struct.unpack_from('<H', body, 0)[0]
-            schemas[sid], _ = string(body, 2)
-        elif op == 0x04:                                 # channel
-            cid, sid = struct.unpack_from('<HH', body, 0)
-            topic, pos = string(body, 4)
-            _, pos = string(body, pos)                   # message encoding (cdr)
-            end = pos + 4 + struct.unpack_from('<I', body, pos)[0]
-            pos, qos = pos + 4, []
-            while pos < end:
-                key, pos = string(body, pos)
-                value, pos = string(body, pos)
-                if key == 'offered_qos_profiles':
-                    qos = parse_qos(value)
-            channels[cid] = (topic, schemas.get(sid, ''), qos)
-        elif op == 0x05:                                 # message
-            cid = struct.unpack_from('<H', body, 0)[0]
-            stamp = struct.unpack_from('<Q', body, 6)[0]
-            messages.append((cid, stamp, body[22:]))
-    return channels, messages
-
-
-def _sqlite_contents(path):
-    import sqlite3
-    from rosbags.rosbag2.metadata import parse_qos
-    con = sqlite3.connect(f'file:{path}?mode=ro', uri=True)
-    try:
-        channels = {}
-        for cid, name, msgtype, qos in con.execute(
-                'SELECT id, name, type, offered_qos_profiles FROM topics'):
-            channels[cid] = (name, msgtype, parse_qos(qos) if qos else [])
-        messages = list(con.execute('SELECT topic_id, timestamp, data FROM messages '
-                                    'ORDER BY id'))
-    finally:
-        con.close()
-    return channels, messages
-
-
-def recover_bag(path):
-    """Rebuild a complete bag from a recording that ended without closing (a SIGKILLed
-    recorder): what its checkpoints put into the storage file, with the description it kept
-    beside it. The incomplete storage file stays, renamed ``*.incomplete``.
-
-    Parameters
-    ----------
-    path : str or path-like
-        The bag folder.
-
-    Returns
-    -------
-    dict or None
-        None for a complete bag (``metadata.yaml`` present); else ``{'messages': N,
-        'end_time_s': t, 'storage': 'mcap' | 'sqlite3'}``.
-
-    Raises
-    ------
-    InputError
-        Naming the folder, if there is nothing to recover.
-    """
-    import glob
-    import shutil
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
-    path = os.path.abspath(str(path))
-    if os.path.isfile(os.path.join(path, 'metadata.yaml')):
-        return None
-    files = glob.glob(os.path.join(path, '*.mcap')) + glob.glob(os.path.join(path, '*.db3'))
-    if not os.path.isdir(path) or not files:
-        raise _bag_error(path, 'no recording to recover here (no metadata.yaml and no .mcap or '
-                               '.db3 file)')
-    storage = files[0]
-    mcap = storage.endswith('.mcap')
-    try:
-        channels, messages = (_mcap_contents if mcap else _sqlite_contents)(storage)
-    except Exception as exc:  # noqa: BLE001 - any damage is reported, naming the file
-        raise _bag_error(storage, f'cannot recover the recording ({type(exc).__name__}: '
-                                  f'{exc})') from None
-    custom = {}
-    try:
-        with open(os.path.join(path, RECORDING_SIDECAR)) as f:
-            custom = {str(k): str(v) for k, v in json.load(f).items()}
-    except (OSError, ValueError, AttributeError):
-        pass
-    typestore = get_typestore(Stores.ROS2_KILTED)
-    # written beside, under the bag's own name (metadata.yaml names its storage file), then
-    # moved in
-    work = os.path.join(path, '.recovering')
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
-    tmp = os.path.join(work, os.path.basename(path))
-    writer = Writer(tmp, version=Writer.VERSION_LATEST,
-                    storage_plugin=StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3)
-    writer.open()
-    try:
-        conns = {cid: writer.add_connection(topic, msgtype, typestore=typestore,
-                                            offered_qos_profiles=qos)
-                 for cid, (topic, msgtype, qos) in sorted(channels.items())}
-        for key, value in custom.items():
-            writer.set_custom_data(key, value)
-        writer.set_custom_data(CUSTOM_PREFIX + 'recovered', 'true')
-        end = 0
-        for cid, stamp, data in messages:
-            if cid in conns:
-                writer.write(conns[cid], stamp, data)
-                end = max(end, stamp)
-    finally:
-        writer.close()
-    os.replace(storage, storage + '.incomplete')
-    for name in os.listdir(tmp):
-        os.replace(os.path.join(tmp, name), os.path.join(path, name))
-    shutil.rmtree(work, ignore_errors=True)
-    return {'messages': len(messages), 'end_time_s': end * 1e-9,
-            'storage': 'mcap' if mcap else 'sqlite3'}

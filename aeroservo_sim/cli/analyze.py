@@ -1,6 +1,6 @@
 """``aeroservo-sim analyze BAG``: summary (or ``--json``) and a figure of a recorded run.
 
-Needs no ROS: bags are read with ``rosbags`` (:mod:`aeroservo_sim.bags.reader`).
+Needs no ROS: bags are read with ``rosbags`` (:mod:`aeroservo_sim.bags`).
 """
 from .common import check_png, print_bag_summary
 from .validators import nonnegative_float
@@ -22,7 +22,7 @@ def register(sub):
 
 
 def cmd_analyze(args):
-    from ..bags.reader import analyze_bag_report
+    from ..bags.report import analyze_bag_report
     check_png(args.plot)
     out, info = analyze_bag_report(args.bag, args.settle_time, args.plot)
     print_bag_summary(out, info, args.plot, as_json=args.json)

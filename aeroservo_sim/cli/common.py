@@ -1,5 +1,7 @@
 """What several verbs share: output files written atomically, plot paths, progress bars, the
-model option, and printing a response summary. No verb imports another; they all import this.
+options two verbs take (declared once each, with one type and range: the ros2cli way of
+``add_*_arguments`` helpers), and printing a response summary. No verb imports another; they all
+import this.
 """
 import contextlib
 import json
@@ -9,10 +11,16 @@ import tempfile
 
 import numpy as np
 
+from .. import defaults
+from ..inputs import limits
 from ..inputs.errors import InputError
+from ..vocabulary import TRIM_SOURCES
+from .validators import airspeed, gust_spec, initial_item, positive_float
 
 __all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'progress_bar', 'load_model_arg',
-           'add_model_options', 'print_json_or_table', 'print_rms', 'print_regions',
+           'add_model_options', 'add_speed_argument', 'add_duration_argument',
+           'add_controller_argument', 'add_start_arguments', 'initial_items', 'named_gust',
+           'print_json_or_table', 'print_rms', 'print_regions',
            'print_bag_summary', 'show_progress', 'print_outcome', 'stop_signals']
 
 DEFAULT_MODEL = os.path.join('config', 'models', 'conner_freeplay.yaml')
@@ -65,6 +73,81 @@ def add_model_options(parser):
     parser.add_argument('--plot', metavar='PNG', help='write a figure')
 
 
+def add_speed_argument(parser, default):
+    """``--speed U`` [m/s] (run, simulate, demo): > 0 and at most ``limits.MAX_SPEED``, as the
+    plant node's ``speed`` parameter; None when not given (``default`` says whose airspeed is
+    used then).
+    """
+    parser.add_argument('--speed', type=airspeed, default=None, metavar='U',
+                        help=f'airspeed [m/s], at most {limits.MAX_SPEED:g} (default: {default})')
+
+
+def add_duration_argument(parser):
+    """``--duration`` [s] of sim time (run, simulate, demo)."""
+    parser.add_argument('--duration', type=positive_float, default=defaults.RUN_DURATION,
+                        metavar='SIM_SECONDS',
+                        help=f'sim time to run [s] ({defaults.RUN_DURATION:g})')
+
+
+def add_controller_argument(parser):
+    """``--controller`` (run, simulate): the controller that closes the loop."""
+    parser.add_argument('--controller', metavar='SPEC',
+                        help="close the loop: 'zero', a controller YAML file or 'module:Class'")
+
+
+def add_start_arguments(parser):
+    """``--initial``, ``--gust``, ``--trim``, ``--trim-source`` (run, simulate): where a run
+    starts and what disturbs it, in the words of the plant and disturbance nodes' parameters.
+    """
+    parser.add_argument('--initial', type=initial_item, action='append',
+                        metavar='NAME=VALUE|rest',
+                        help="initial coordinate or rate, e.g. alpha=0.035 [m, rad, per s] "
+                             "(repeatable); 'rest' to start at rest (default: the model's "
+                             "initial condition)")
+    parser.add_argument('--gust', type=gust_spec, default=None,
+                        metavar='W0[:LENGTH[:DELAY]]|NAME',
+                        help='a 1-cosine gust of peak W0 [m/s] over LENGTH [m] from t = DELAY '
+                             f'[s] (defaults {defaults.GUST_LENGTH:g} m, '
+                             f'{defaults.GUST_DELAY:g} s), or a gust named in the model (e.g. '
+                             'dgust33)')
+    parser.add_argument('--trim', metavar='CASE',
+                        help="start from the model's trim case (e.g. 2.5g, -1g: a free-aircraft "
+                             'static aeroelastic trim) with its loads acting throughout')
+    parser.add_argument('--trim-source', choices=TRIM_SOURCES, default=TRIM_SOURCES[0],
+                        help="trim state: computed here (default) or the case's stored vector")
+
+
+def initial_items(args):
+    """The ``--initial`` items as the plant node's ``initial`` parameter (None: not given);
+    ``rest`` and ``model`` stand alone.
+
+    Raises
+    ------
+    InputError
+        For ``rest`` or ``model`` beside other items.
+    """
+    items = args.initial
+    if items and len(items) > 1 and {'rest', 'model'} & set(items):
+        raise InputError(f"'rest' and 'model' stand alone, got {items}", '--initial')
+    return items
+
+
+def named_gust(model, name):
+    """``(amplitude, length, delay)`` of the gust ``name`` in the model's ``gusts``.
+
+    Raises
+    ------
+    InputError
+        Naming ``--gust``, for a gust the model does not have.
+    """
+    named = {g['name']: g for g in (model.gusts or [])}
+    if name not in named:
+        raise InputError(f'unknown gust {name!r}; the model has {sorted(named) or "none"}',
+                         '--gust')
+    g = named[name]
+    return g['amplitude'], g['length'], g['delay']
+
+
 def load_model_arg(args, **params):
     """The model of ``--model``, with named parameters replaced."""
     from ..model.schema import load_model
@@ -111,7 +194,7 @@ def print_regions(out):
 
 
 def print_bag_summary(out, info, plot=None, as_json=False):
-    """The analysis of a bag (:func:`aeroservo_sim.bags.reader.analyze_bag_report`) as text or
+    """The analysis of a bag (:func:`aeroservo_sim.bags.report.analyze_bag_report`) as text or
     JSON.
     """
     if as_json:

@@ -5,9 +5,8 @@ import os
 import sys
 import time
 
-from .. import defaults
-from .common import print_bag_summary, print_outcome, show_progress, stop_signals
-from .validators import positive_float
+from .common import (add_duration_argument, add_speed_argument, named_gust, print_bag_summary,
+                     print_outcome, show_progress, stop_signals)
 
 __all__ = ['register', 'cmd_demo', 'CASES']
 
@@ -24,14 +23,12 @@ CASES = {
 def register(sub):
     d = sub.add_parser('demo', help='the main job in one command: the 3-node closed loop on the '
                                     'Conner airfoil over DDS, recorded, summarized and plotted')
-    d.add_argument('--duration', type=positive_float, default=defaults.RUN_DURATION,
-                   metavar='SIM_SECONDS', help=f'sim time [s] ({defaults.RUN_DURATION:g})')
+    add_duration_argument(d)
     d.add_argument('--case', choices=sorted(CASES), default='conner',
                    help='conner: the freeplay airfoil at 17.447 m/s (the nearly harmonic 11 Hz '
                         "LCO); sbw: the strut-braced wing at -1 g with the deck's gust "
                         "(its strut buckles at about 2.2 s)")
-    d.add_argument('--speed', type=positive_float, default=None, metavar='U',
-                   help="airspeed [m/s] (default: the case's)")
+    add_speed_argument(d, "the case's")
     d.add_argument('--out', default='out/demo', metavar='DIR',
                    help='folder for the bag, the plot and the node logs (out/demo)')
     d.set_defaults(func=cmd_demo)
@@ -39,7 +36,7 @@ def register(sub):
 
 
 def cmd_demo(args):
-    from ..bags.reader import analyze_bag_report
+    from ..bags.report import analyze_bag_report
     from ..graph.launcher import RunRequest, run_graph
     # keep the demo's DDS traffic on this machine unless the user chose otherwise
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -83,5 +80,4 @@ def _named_gust(model_file, name):
     if name is None:
         return None, None, None
     from ..model.schema import load_model
-    g = next(g for g in load_model(model_file).gusts if g['name'] == name)
-    return g['amplitude'], g['length'], g['delay']
+    return named_gust(load_model(model_file), name)

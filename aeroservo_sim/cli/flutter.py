@@ -3,16 +3,12 @@ sweep, or the sampled closed loop with a controller and a transport delay.
 """
 import json
 
-import numpy as np
-
+from .. import defaults
 from ..inputs.errors import InputError
 from .common import add_model_options, load_model_arg, print_json_or_table, progress_bar
 from .validators import analysis_delay, check_speeds, delay_list, name_range, range_spec, time_step
 
 __all__ = ['register', 'cmd_flutter']
-
-DEFAULT_SPEEDS = np.arange(1.0, 60.0 + 1e-9, 0.25)
-
 
 def register(sub):
     f = sub.add_parser('flutter', help='linear flutter speed and frequency of every region')
@@ -42,7 +38,7 @@ def cmd_flutter(args):
     check_png(args.plot)
     model = load_model_arg(args)
     speeds = check_speeds(args.speeds) if args.speeds is not None else (
-        model.flutter_scan if model.flutter_scan is not None else DEFAULT_SPEEDS)
+        model.flutter_scan if model.flutter_scan is not None else defaults.FLUTTER_SPEEDS)
     if args.sweep:
         return _sweep(args, model, speeds, parameter_sweep)
     if args.controller:

@@ -5,11 +5,11 @@ import json
 import sys
 
 from .. import defaults
-from ..inputs.errors import InputError
 from ..vocabulary import MODES, RELIABILITIES, STORAGES
-from .common import print_outcome, show_progress
-from .common import stop_signals
-from .validators import cpu_list, domain_id, gust_spec, positive_float
+from .common import (add_controller_argument, add_duration_argument, add_speed_argument,
+                     add_start_arguments, initial_items, named_gust, print_outcome,
+                     show_progress, stop_signals)
+from .validators import cpu_list, domain_id
 
 __all__ = ['register', 'cmd_run']
 
@@ -18,27 +18,12 @@ def register(sub):
     r = sub.add_parser('run', help='start plant, controller and disturbance nodes '
                                    '(separate processes) and wait for the end')
     r.add_argument('--mode', choices=MODES, default=defaults.MODE)
-    r.add_argument('--duration', type=positive_float, default=defaults.RUN_DURATION,
-                   metavar='SIM_SECONDS', help=f'sim time to run [s] ({defaults.RUN_DURATION:g})')
-    r.add_argument('--speed', type=positive_float, default=None, metavar='U',
-                   help="airspeed [m/s] (default: the params file, else the model's "
-                        "flight.speed)")
+    add_duration_argument(r)
+    add_speed_argument(r, "the params file's, else the model's flight.speed")
     r.add_argument('--params', metavar='FILE', help='ros__parameters YAML for the nodes')
     r.add_argument('--model', metavar='FILE', help='model file for the plant')
-    r.add_argument('--controller', metavar='SPEC',
-                   help="'zero', a controller YAML file, or 'module:Class'")
-    r.add_argument('--initial', action='append', metavar='NAME=VALUE',
-                   help="initial coordinate or rate [m, rad]; 'rest' to start at rest "
-                        "(default: the model's initial condition)")
-    r.add_argument('--gust', type=gust_spec, default=None, metavar='W0[:LENGTH[:DELAY]]|NAME',
-                   help='a 1-cosine gust of W0 m/s over LENGTH m from t = DELAY s (defaults '
-                        f'{defaults.GUST_LENGTH:g} m, {defaults.GUST_DELAY:g} s), or a gust '
-                        'named in the model (e.g. dgust33)')
-    r.add_argument('--trim', metavar='CASE',
-                   help="start from the model's trim case (e.g. -1g) with its loads acting "
-                        'throughout')
-    r.add_argument('--trim-source', choices=('computed', 'deck'), default='computed',
-                   help="trim state: computed here (default) or the case's stored vector")
+    add_controller_argument(r)
+    add_start_arguments(r)
     r.add_argument('--record', metavar='DIR', help='record a rosbag2 to DIR')
     r.add_argument('--storage', choices=STORAGES, default='mcap',
                    help='bag storage format (mcap)')
@@ -63,20 +48,29 @@ def register(sub):
 
 
 def _gust(args):
-    """``(amplitude, length, delay)`` of ``--gust`` (a named gust from the model file)."""
+    """``(amplitude, length, delay)`` of ``--gust`` (a named gust from the plant's model)."""
     if args.gust is None:
         return None, None, None
     if isinstance(args.gust, str):
         from ..model.schema import load_model
-        from ..runtime.plant import default_model
-        model = load_model(args.model or default_model())
-        named = {g['name']: g for g in (model.gusts or [])}
-        if args.gust not in named:
-            raise InputError(f'unknown gust {args.gust!r}; the model has '
-                             f'{sorted(named) or "none"}', '--gust')
-        g = named[args.gust]
-        return g['amplitude'], g['length'], g['delay']
+        return named_gust(load_model(_model_file(args)), args.gust)
     return tuple(args.gust)
+
+
+def _model_file(args):
+    """The plant's model file: ``--model``, else the ``--params`` file's ``plant_node``
+    ``model`` (a ``/**`` entry if there is none for the node), else the shipped one.
+    """
+    from ..graph.launcher import check_params_file
+    from ..runtime.plant import default_model
+    if args.model:
+        return args.model
+    found = {}
+    for key, body in (check_params_file(args.params) if args.params else {}).items():
+        node = str(key).rsplit('/', 1)[-1]
+        if node in ('plant_node', '**') and body['ros__parameters'].get('model'):
+            found[node] = str(body['ros__parameters']['model'])
+    return found.get('plant_node') or found.get('**') or default_model()
 
 
 def cmd_run(args):
@@ -84,7 +78,7 @@ def cmd_run(args):
     amplitude, length, delay = _gust(args)
     request = RunRequest(
         mode=args.mode, duration=args.duration, speed=args.speed, params=args.params,
-        model=args.model, controller=args.controller, initial=args.initial, gust=amplitude,
+        model=args.model, controller=args.controller, initial=initial_items(args), gust=amplitude,
         gust_length=length, gust_delay=delay, trim=args.trim, trim_source=args.trim_source,
         record=args.record, storage=args.storage, cpus=args.cpus,
         lockstep_reliability=args.lockstep_reliability, log_dir=args.log_dir,

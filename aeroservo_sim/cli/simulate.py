@@ -7,11 +7,12 @@ import numpy as np
 
 from .. import defaults
 from ..inputs.errors import InputError
+from ..runtime.parameters import parse_initial
 from ..vocabulary import SWITCHING_MODES
-from .common import (add_model_options, atomic_write, check_png, load_model_arg, print_regions,
-                     print_rms)
-from .validators import (airspeed, amplitude_frequency, check_run_size, gust_spec, name_value,
-                         nonnegative_float, positive_float, time_step)
+from .common import (add_controller_argument, add_duration_argument, add_model_options,
+                     add_speed_argument, add_start_arguments, atomic_write, check_png,
+                     initial_items, load_model_arg, named_gust, print_regions, print_rms)
+from .validators import amplitude_frequency, check_run_size, nonnegative_float, time_step
 
 __all__ = ['register', 'cmd_simulate', 'initial_condition', 'run_speed']
 
@@ -19,33 +20,18 @@ __all__ = ['register', 'cmd_simulate', 'initial_condition', 'run_speed']
 def register(sub):
     s = sub.add_parser('simulate', help='time response at one airspeed')
     add_model_options(s)
-    s.add_argument('--speed', type=airspeed, metavar='U',
-                   help="airspeed [m/s] (default: the model's flight.speed; at most 1000)")
-    s.add_argument('--duration', type=positive_float, default=defaults.RUN_DURATION,
-                   metavar='T', help=f'simulated time [s] ({defaults.RUN_DURATION:g})')
+    add_speed_argument(s, "the model's flight.speed")
+    add_duration_argument(s)
     s.add_argument('--dt', type=time_step, default=defaults.DT,
                    help=f'time step [s] ({defaults.DT:g}; 1e-6 to 0.1)')
-    start = s.add_mutually_exclusive_group()
-    start.add_argument('--initial', type=name_value, action='append', metavar='NAME=VALUE',
-                       help="initial coordinate or rate, e.g. alpha=0.035 (m, rad, per s); "
-                            "default: the model's initial condition")
-    start.add_argument('--at-rest', action='store_true',
-                       help="start at rest instead of the model's initial condition")
+    add_start_arguments(s)
+    s.add_argument('--at-rest', dest='initial', action='append_const', const='rest',
+                   help='deprecated: the same as --initial rest')
     s.add_argument('--one-cycle', type=amplitude_frequency, metavar='AMP[:FREQ]',
                    help='one-cycle flap oscillation of AMP rad at FREQ Hz (default 3 Hz)')
-    s.add_argument('--gust', type=gust_spec, metavar='W0[:LENGTH[:DELAY]]|NAME',
-                   help='1-cosine gust: peak [m/s], gust length [m], delay [s] (defaults '
-                        f'{defaults.GUST_LENGTH:g} m, {defaults.GUST_DELAY:g} s); or a gust '
-                        'named in the model (e.g. dgust33)')
-    s.add_argument('--trim', metavar='CASE',
-                   help="start from the model's trim case (e.g. 2.5g, -1g: a free-aircraft "
-                        "static aeroelastic trim) with its loads acting throughout")
-    s.add_argument('--trim-source', choices=('computed', 'deck'), default='computed',
-                   help="trim state: computed here (default) or the case's stored vector")
     s.add_argument('--switching', choices=SWITCHING_MODES, default=defaults.SWITCHING,
                    help='region switching at step boundaries or at the located event')
-    s.add_argument('--controller', metavar='FILE_OR_CLASS',
-                   help="close the loop: 'zero', a controller YAML file or 'module:Class'")
+    add_controller_argument(s)
     s.add_argument('--settle-time', type=nonnegative_float, metavar='T0',
                    help='start of the settled part for RMS [s] (default: half the run)')
     s.add_argument('--out', metavar='FILE', help='write the time histories (.csv or .npz)')
@@ -62,14 +48,11 @@ def run_speed(args, model):
 
 
 def initial_condition(args, model):
-    """``--initial`` items, ``--at-rest``, else the model's initial condition (as the plant
-    node's default).
+    """The ``--initial`` items read as the plant node reads its ``initial`` parameter
+    (:func:`~aeroservo_sim.runtime.parameters.parse_initial`): the model's initial condition
+    unless given.
     """
-    if getattr(args, 'at_rest', False):
-        return {}
-    if args.initial:
-        return dict(args.initial)
-    return dict(model.initial)
+    return parse_initial(initial_items(args) or ['model'], model, '--initial', None)
 
 
 def _disturbances(args, model, speed):
@@ -81,15 +64,8 @@ def _disturbances(args, model, speed):
     if args.gust:
         if not model.aero.has_gust:
             raise InputError('the model has no gust input (aerodynamics.gust: true)', '--gust')
-        if isinstance(args.gust, str):
-            named = {g['name']: g for g in (model.gusts or [])}
-            if args.gust not in named:
-                raise InputError(f'unknown gust {args.gust!r}; the model has '
-                                 f'{sorted(named) or "none"}', '--gust')
-            g = named[args.gust]
-            amp, length, delay = g['amplitude'], g['length'], g['delay']
-        else:
-            amp, length, delay = args.gust
+        amp, length, delay = (named_gust(model, args.gust) if isinstance(args.gust, str)
+                              else args.gust)
         out.append(OneMinusCosineGust(amp, length, speed, delay))
     return out
 
@@ -110,9 +86,9 @@ def cmd_simulate(args):
     try:
         if args.trim:
             from ..analysis.trim import trimmed_simulation
-            if args.initial or args.controller or args.at_rest:
-                raise InputError('--trim starts from the trimmed state; it takes no --initial, '
-                                 '--at-rest or --controller', '--trim')
+            if args.initial or args.controller:
+                raise InputError('--trim starts from the trimmed state; it takes no --initial '
+                                 'or --controller', '--trim')
             result = trimmed_simulation(model, speed, args.trim, args.duration, args.dt,
                                         disturbances=_disturbances(args, model, speed),
                                         source=args.trim_source, switching=args.switching)

@@ -10,7 +10,7 @@ from ..inputs import limits
 from ..inputs.errors import InputError
 
 __all__ = ['finite_float', 'positive_float', 'nonnegative_float', 'nonnegative_int',
-           'positive_int', 'int_list', 'range_spec', 'name_value', 'name_range',
+           'positive_int', 'int_list', 'range_spec', 'name_value', 'name_range', 'initial_item',
            'amplitude_frequency', 'gust_spec', 'cpu_list', 'existing_file',
            'macroelement_label', 'domain_id', 'airspeed', 'time_step', 'analysis_delay',
            'delay_list', 'check_speeds', 'check_run_size']
@@ -168,6 +168,20 @@ def name_value(text):
     if not np.isfinite(number):
         raise argparse.ArgumentTypeError(f'value must be finite in {text!r}')
     return name.strip(), number
+
+
+def initial_item(text):
+    """One ``--initial`` item, in the words of the plant node's ``initial`` parameter
+    (:func:`aeroservo_sim.runtime.parameters.parse_initial`): ``rest``, ``model`` (the model
+    file's initial condition) or ``NAME=VALUE`` with a finite number; returned stripped.
+    """
+    item = text.strip()
+    if item in ('rest', 'model'):
+        return item
+    if '=' not in item:
+        raise argparse.ArgumentTypeError(f"expected 'rest', 'model' or NAME=VALUE, got {text!r}")
+    name_value(item)
+    return item
 
 
 def name_range(text):

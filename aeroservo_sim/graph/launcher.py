@@ -528,7 +528,7 @@ def run_graph(request, progress=None):
         import shutil                   # the folder this run made, with nothing of a run in it
         shutil.rmtree(request.record, ignore_errors=True)
     elif request.record and os.path.isdir(request.record):
-        from ..bags.reader import recover_bag
+        from ..bags.recovery import recover_bag
         try:                            # a recorder that died left an unfinished bag
             recovered = recover_bag(request.record)
         except InputError as exc:

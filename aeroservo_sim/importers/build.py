@@ -155,8 +155,59 @@ def _lag_roots(k, count):
     return np.geomspace(max(kpos[0], kpos[-1] / 100.0), kpos[-1] / 2.0, count)
 
 
+@dataclass
+class _Sources:
+    """What the deck and its files hold, read and cross-checked (stage 1)."""
+
+    deck: object            # the ZAERO deck (:func:`.zaero.read_deck`)
+    f06: object             # the modal f06 (:func:`.nastran.read_f06`)
+    fem_file: str           # its name as the deck gives it
+    units: Units
+    matrices: dict          # MNAME -> (path, g-set matrix) of ASSIGN MATRIX
+    grids: object           # :class:`~aeroservo_sim.aero.splines.GridSet`
+
+    @property
+    def phi(self):
+        """The modes (g-set DOF x modes, unit modal mass)."""
+        return self.f06.shapes
+
+
+@dataclass
+class _Structure:
+    """The sub-systems and the nonlinear parameters, in the deck's units (stage 2)."""
+
+    nlsysm: dict            # NLSYSM id -> stiffness name (BASE or an MNAME)
+    stiff: dict             # NLSYSM id -> generalized stiffness Phi^T K Phi
+    table: object           # the NLFLTR table of sub-systems
+    KPhi: np.ndarray        # force recovery K_nominal Phi (g-set DOF x modes)
+    params: list            # (name, row of K Phi) per nonlinear parameter
+    switches: tuple         # the switching breakpoint along each parameter (deck units)
+    cell_system: dict       # grid cell -> NLSYSM id
+
+
+@dataclass
+class _Aerodynamics:
+    """The doublet-lattice GAFs and their Roger fit, in the deck's units (stage 3)."""
+
+    mach: float
+    k: np.ndarray           # reduced frequencies, k = omega b / V (with k = 0)
+    b: float                # reference semichord REFC / 2
+    boxes: object           # :class:`~aeroservo_sim.aero.dlm.Boxes`
+    Qhh: np.ndarray
+    Qhg: np.ndarray
+    roots: np.ndarray       # Roger lag roots
+    fit: object
+    fit_g: object
+
+
 def import_zaero(deck_path, progress=None, bending_only=()):
     """Read the deck and its files; compute the GAFs; return the model and its arrays.
+
+    The stages, each a function: read the deck and its files (:func:`_read_sources`), the
+    sub-systems and nonlinear parameters (:func:`_structure`), the aerodynamics
+    (:func:`_aerodynamics`: doublet lattice, splines, GAFs, Roger fit), the flight condition,
+    trim, gust, outputs and limits (:func:`_sections`), then everything in SI as arrays
+    (:func:`_arrays`), the model file (:func:`_model`) and the report (:func:`_report`).
 
     Parameters
     ----------
@@ -171,15 +222,29 @@ def import_zaero(deck_path, progress=None, bending_only=()):
     -------
     ImportResult
     """
-    from ..aero.dlm import aic, boxes_from_macroelements
-    from ..aero.gaf import generalized_forces, gust_column
-    from ..aero.rfa import roger_fit
-    from ..aero.splines import beam_spline, normal_operators, rigid_spline
     say = progress or (lambda stage: None)
     bending_only = {str(b).upper() for b in bending_only}
     timings = {}
     t0 = time.perf_counter()
     say('read')
+    src = _read_sources(deck_path)
+    timings['read_s'] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    st = _structure(src, deck_path)
+    timings['structure_s'] = time.perf_counter() - t1
+    aero = _aerodynamics(src, deck_path, bending_only, say, timings)
+    sections = _sections(src, st)
+    arrays = _arrays(src, st, aero, sections, deck_path)
+    model = _model(deck_path, src, st, aero, sections)
+    report = _report(deck_path, src, st, aero, sections, bending_only)
+    timings['total_s'] = time.perf_counter() - t0
+    return ImportResult(model, arrays, report, timings)
+
+
+def _read_sources(deck_path):
+    """Stage 1: the deck, its modal f06 (``ASSIGN FEM``), units (``AEROZ``) and the g-set
+    matrices of ``ASSIGN MATRIX``, checked against each other (unit modal mass, g-set size).
+    """
     probe = read_deck(deck_path)
     fem = probe.assigned('FEM')
     if not fem:
@@ -204,8 +269,6 @@ def import_zaero(deck_path, progress=None, bending_only=()):
         matrices[mname.upper()] = (resolve(deck, fname), read_op4(resolve(deck, fname))[0])
     grids = structural_grids(f06, deck.systems)
     ndof = grids.n_dof
-    phi = f06.shapes
-    nm = phi.shape[1]
     if not np.allclose(f06.generalized_mass, 1.0, rtol=1e-5):
         raise BulkError('the modes must have unit modal mass (generalized mass 1)',
                         fem_file, 'REAL EIGENVALUES')
@@ -213,9 +276,15 @@ def import_zaero(deck_path, progress=None, bending_only=()):
         if mat.shape[0] != ndof:
             raise BulkError(f'has {mat.shape[0]} rows but the structure has {ndof} '
                             f'g-set DOF ({len(grids.ids)} grids x 6)', path, mname)
-    timings['read_s'] = time.perf_counter() - t0
-    # ---- sub-systems (NLSYSM) and nonlinear parameters (NLFLTR) ---------------------
-    t1 = time.perf_counter()
+    return _Sources(deck, f06, fem_file, units, matrices, grids)
+
+
+def _structure(src, deck_path):
+    """Stage 2: the generalized stiffness of each sub-system (``NLSYSM``: BASE = the modes'
+    own, a matrix name = Phi^T K Phi), the nonlinear parameters of ``NLFLTR`` (forces
+    K_nominal Phi xi at the named grids, seed eq. 10) and its table of sub-systems.
+    """
+    deck, matrices, ndof, phi = src.deck, src.matrices, src.grids.n_dof, src.phi
     nlsysm = {}
     for c in deck.all('NLSYSM'):
         sid = c.integer(1, required=True)
@@ -225,7 +294,7 @@ def import_zaero(deck_path, progress=None, bending_only=()):
     if not tables:
         raise BulkError('no NLFLTR card', deck_path, 'NLFLTR')
     table = tables[0]
-    lam = f06.eigenvalues
+    lam = src.f06.eigenvalues
     stiff = {}
     for sid, kname in nlsysm.items():
         if kname == 'BASE':
@@ -251,9 +320,16 @@ def import_zaero(deck_path, progress=None, bending_only=()):
         if not kind.startswith('FORCE') or kind[5:] not in _COMPONENT:
             raise BulkError(f'nonlinear parameter {kind} is not supported (FORCET1..R3)',
                             deck_path, 'NLFLTR')
-        row = KPhi[_dof(grids, gid, _COMPONENT[kind[5:]])] * scale
+        row = KPhi[_dof(src.grids, gid, _COMPONENT[kind[5:]])] * scale
         params.append((f'{kind.lower()}_{gid}', row))
-    # breakpoints: a repeated value in the LINEAR table is a switch between sub-systems
+    switches, cell_system = _switches(table, deck_path)
+    return _Structure(nlsysm, stiff, table, KPhi, params, switches, cell_system)
+
+
+def _switches(table, deck_path):
+    """The NLFLTR table's switch along each parameter (a repeated value in the LINEAR table
+    is a switch between sub-systems) and the sub-system of each of the four grid cells.
+    """
     sw_rows = [v for v, w in zip(table.row_breakpoints[1:], table.row_breakpoints[:-1])
                if v == w]
     sw_cols = [v for v, w in zip(table.column_breakpoints[1:], table.column_breakpoints[:-1])
@@ -265,8 +341,27 @@ def import_zaero(deck_path, progress=None, bending_only=()):
     c_sw = int(np.nonzero(table.column_breakpoints == sw_cols[0])[0][0])
     cell_system = {(0, 0): table.systems[0, 0], (0, 1): table.systems[0, c_sw + 1],
                    (1, 0): table.systems[r_sw + 1, 0], (1, 1): table.systems[r_sw + 1, c_sw + 1]}
-    timings['structure_s'] = time.perf_counter() - t1
-    # ---- aerodynamics ------------------------------------------------------------------
+    return (sw_rows[0], sw_cols[0]), cell_system
+
+
+def _aerodynamics(src, deck_path, bending_only, say, timings):
+    """Stage 3: the doublet-lattice AIC of the CAERO7 boxes at the MKAEROZ Mach number and
+    reduced frequencies (plus k = 0), the splines, Q_hh(ik), the gust column Q_hG(ik) and
+    their Roger fit (lag roots of ``AEROLAG``). Adds ``dlm_s``, ``spline_s``, ``gaf_s`` and
+    ``rfa_s`` to ``timings``.
+
+    References
+    ----------
+    E. Albano and W. P. Rodden, "A doublet-lattice method for calculating lift distributions
+    on oscillating surfaces in subsonic flows", AIAA Journal 7(2), 1969.
+    K. L. Roger, "Airplane math modeling methods for active control design", AGARD CP-228,
+    1977.
+    """
+    from ..aero.dlm import aic, boxes_from_macroelements
+    from ..aero.gaf import generalized_forces, gust_column
+    from ..aero.rfa import roger_fit
+    deck, phi, lam = src.deck, src.phi, src.f06.eigenvalues
+    nm = phi.shape[1]
     say('dlm')
     t2 = time.perf_counter()
     mk = deck.first('MKAEROZ')
@@ -284,6 +379,34 @@ def import_zaero(deck_path, progress=None, bending_only=()):
     timings['dlm_s'] = time.perf_counter() - t2
     say('spline')
     t3 = time.perf_counter()
+    H_load, H_col, D_col = _spline_operators(src, deck_path, boxes, bending_only)
+    timings['spline_s'] = time.perf_counter() - t3
+    t4 = time.perf_counter()
+    # rigid translations (the SUPORT plunge): zero eigenvalue, no rotation at any grid
+    translations = [i for i in range(nm) if lam[i] == 0.0 and np.max(np.abs(
+        phi.reshape(-1, 6, nm)[:, 3:, i])) < 1e-9 * np.max(np.abs(phi[:, i]))]
+    Qhh = generalized_forces(Qjj, k, b, boxes, H_load, H_col, D_col, phi,
+                             translations=translations)
+    Qhg = gust_column(Qjj, k, b, boxes, H_load, phi, x0=0.0)
+    timings['gaf_s'] = time.perf_counter() - t4
+    t5 = time.perf_counter()
+    lag_card = deck.first('AEROLAG', required=False)
+    nlag = lag_card.integer(2, 4) if lag_card is not None else 4
+    given = [abs(v) for v in lag_card.reals(3)] if lag_card is not None else []
+    roots = np.array(given) if given else _lag_roots(k, nlag)
+    fit = roger_fit(k, Qhh, roots)
+    fit_g = roger_fit(k, Qhg, roots)
+    timings['rfa_s'] = time.perf_counter() - t5
+    return _Aerodynamics(mach, k, b, boxes, Qhh, Qhg, roots, fit, fit_g)
+
+
+def _spline_operators(src, deck_path, boxes, bending_only):
+    """The load and normalwash operators of the boxes (:func:`~aeroservo_sim.aero.splines.
+    normal_operators`) through the deck's splines: each box belongs to exactly one spline
+    (SPLINE2 beam, twist-free for the ``bending_only`` macroelements, or SPLINE3 rigid).
+    """
+    from ..aero.splines import beam_spline, normal_operators, rigid_spline
+    deck, grids = src.deck, src.grids
     owner = np.full(boxes.n, -1)
     for s_i, s in enumerate(deck.splines):
         mask = boxes.select(s.labels)
@@ -296,7 +419,7 @@ def import_zaero(deck_path, progress=None, bending_only=()):
         raise BulkError(f'macroelements {missing} have no spline', deck_path, 'SPLINE2')
 
     def spline_ops(points):
-        G = np.zeros((boxes.n, 3, ndof))
+        G = np.zeros((boxes.n, 3, grids.n_dof))
         for s_i, s in enumerate(deck.splines):
             mask = owner == s_i
             if s.kind == 'beam':
@@ -307,115 +430,138 @@ def import_zaero(deck_path, progress=None, bending_only=()):
                 G[mask] = rigid_spline(grids, s.grids, points[mask])
         return G
 
-    H_load, H_col, D_col = normal_operators(boxes, spline_ops)
-    timings['spline_s'] = time.perf_counter() - t3
-    t4 = time.perf_counter()
-    # rigid translations (the SUPORT plunge): zero eigenvalue, no rotation at any grid
-    translations = [i for i in range(nm) if lam[i] == 0.0 and np.max(np.abs(
-        phi.reshape(-1, 6, nm)[:, 3:, i])) < 1e-9 * np.max(np.abs(phi[:, i]))]
-    Qhh = generalized_forces(Qjj, k, b, boxes, H_load, H_col, D_col, phi,
-                             translations=translations)
-    Qhg = gust_column(Qjj, k, b, boxes, H_load, phi, x0=0.0)
-    timings['gaf_s'] = time.perf_counter() - t4
-    # ---- Roger fit report ---------------------------------------------------------------
-    t5 = time.perf_counter()
-    lag_card = deck.first('AEROLAG', required=False)
-    nlag = lag_card.integer(2, 4) if lag_card is not None else 4
-    given = [abs(v) for v in lag_card.reals(3)] if lag_card is not None else []
-    roots = np.array(given) if given else _lag_roots(k, nlag)
-    fit = roger_fit(k, Qhh, roots)
-    fit_g = roger_fit(k, Qhg, roots)
-    timings['rfa_s'] = time.perf_counter() - t5
-    # ---- flight condition ---------------------------------------------------------------
+    return normal_operators(boxes, spline_ops)
+
+
+def _sections(src, st):
+    """Stage 4: the flight condition of ``FIXMDEN`` (its own units), the trim cases, the gust,
+    the outputs and the divergence limits, each with the arrays it adds (in SI).
+    """
+    deck, units, grids, phi = src.deck, src.units, src.grids, src.phi
     fix = deck.first('FIXMDEN')
     rho = fix.real(3, required=True)
     fu = Units((fix.text(4) or units.mass).replace('/', '') or units.mass,
                fix.text(5) or units.length)
     speeds = fix.reals(9)
-    # ---- trim, gust, outputs -------------------------------------------------------------
-    mgh = next((m for n_, (p_, m) in matrices.items() if m.shape == (ndof, nm)), None)
+    mgh = next((m for n_, (p_, m) in src.matrices.items()
+                if m.shape == (grids.n_dof, phi.shape[1])), None)
     trim, gravity_note = _trim_section(deck, grids, phi, mgh, units)
     gust = _gust_section(deck, units, speeds)
-    outputs = _outputs(deck, grids, phi, KPhi, units, table)
-    limits = _limits(grids, phi, lam, units, deck)
-    # ---- SI -------------------------------------------------------------------------------
-    Ksi = {sid: units.generalized_si(K) for sid, K in stiff.items()}
-    arrays = {'k': k, 'Qhh': units.gaf_si(Qhh), 'Qhg': units.gaf_si(Qhg),
+    outputs = _outputs(deck, grids, phi, st.KPhi, units, st.table)
+    limits = _limits(grids, phi, src.f06.eigenvalues, units, deck)
+    return {'density': float(fu.density_si(rho)),
+            'speeds': [float(v) for v in fu.velocity_si(speeds)],
+            'speed': float(fu.velocity_si(speeds[0])),
+            'trim': trim, 'trim_arrays': trim.pop('_arrays'), 'gravity': gravity_note,
+            'gusts': gust, 'outputs': outputs['list'], 'output_arrays': outputs.pop('_arrays'),
+            'limits': limits}
+
+
+_REGION_NAMES = {(0, 0): 'nominal', (0, 1): 'strut_buckled', (1, 0): 'wing_buckled',
+                 (1, 1): 'wing_and_strut_buckled'}
+_PARAMETER_LABELS = ('wing_axial_force', 'strut_axial_force')
+_NPZ = 'arrays.npz'
+
+
+def _ref(array):
+    """A model file's reference to one array of the ``.npz`` written beside it."""
+    return {'npz': _NPZ, 'array': array}
+
+
+def _stiffness_name(sid):
+    return f'K_nlsysm{sid}'
+
+
+def _arrays(src, st, aero, sections, deck_path):
+    """Stage 5: every array of the ``.npz`` in SI (:class:`Units`), the GAFs first."""
+    units, nm = src.units, src.phi.shape[1]
+    k, boxes = aero.k, aero.boxes
+    arrays = {'k': k, 'Qhh': units.gaf_si(aero.Qhh), 'Qhg': units.gaf_si(aero.Qhg),
               'M': units.generalized_si(np.eye(nm)),
-              'phi': phi, 'box_area': boxes.area, 'box_load': boxes.load,
+              'phi': src.phi, 'box_area': boxes.area, 'box_load': boxes.load,
               'box_normal': boxes.normal}
-    region_names = {(0, 0): 'nominal', (0, 1): 'strut_buckled', (1, 0): 'wing_buckled',
-                    (1, 1): 'wing_and_strut_buckled'}
-    sysname = {sid: f'K_nlsysm{sid}' for sid in Ksi}
-    for sid, K in Ksi.items():
-        arrays[sysname[sid]] = K
-    for name, row in params:
+    for sid, K in st.stiff.items():
+        arrays[_stiffness_name(sid)] = units.generalized_si(K)
+    for name, row in st.params:
         arrays[f'parameter_{name}'] = units.force_si(row)
-    arrays.update(trim.pop('_arrays'))
+    arrays.update(sections['trim_arrays'])
     # steady load per radian of rigid angle of attack (normalwash N_z on every box) per unit
     # dynamic pressure: the gust column at k = 0 (the gust angle w_g / U is an incidence)
     if k[0] != 0.0:
         raise BulkError('the tabulated forces need k = 0 for the steady column', deck_path,
                         'MKAEROZ')
     arrays['aero_per_alpha'] = arrays['Qhg'][0, :, 0].real.copy()
-    arrays.update(outputs.pop('_arrays'))
-    npz = 'arrays.npz'
-    ref = lambda a: {'npz': npz, 'array': a}         # noqa: E731
-    base = cell_system[(0, 0)]
+    arrays.update(sections['output_arrays'])
+    return arrays
+
+
+def _model(deck_path, src, st, aero, sections):
+    """Stage 6: the model file's content (the format of :mod:`aeroservo_sim.model.schema`),
+    its matrices as references into the ``.npz``.
+    """
+    units, fem_file, nm = src.units, src.fem_file, src.phi.shape[1]
     names = [f'mode{i + 1}' for i in range(nm)]
-    freqs = f06.frequencies_hz
+    freqs = src.f06.frequencies_hz
+    speed = sections['speed']
     model = {
         'name': os.path.splitext(os.path.basename(deck_path))[0],
         'description': f'Imported from {os.path.basename(deck_path)} (ZAERO NLFLTR) by '
                        f'aeroservo-sim import-zaero: {nm} modes of {fem_file}, doublet-lattice '
-                       f'GAFs at M = {mach}, {len(roots)} Roger lags. SI units.',
+                       f'GAFs at M = {aero.mach}, {len(aero.roots)} Roger lags. SI units.',
         'coordinates': [{'name': n, 'unit': '-', 'description':
                          f'mode {i + 1} of {fem_file} ({freqs[i]:.3f} Hz), unit modal mass '
                          f'in {units.mass}-{units.length}'} for i, n in enumerate(names)],
-        'structure': {'M': ref('M'), 'K': ref(sysname[base])},
-        'aerodynamics': {'type': 'tabulated', 'file': npz,
-                         'reference_length': float(units.length_si(b)), 'gust': True,
-                         'rfa': {'lag_roots': [float(r) for r in roots]}},
-        'flight': {'density': float(fu.density_si(rho)),
+        'structure': {'M': _ref('M'), 'K': _ref(_stiffness_name(st.cell_system[(0, 0)]))},
+        'aerodynamics': {'type': 'tabulated', 'file': _NPZ,
+                         'reference_length': float(units.length_si(aero.b)), 'gust': True,
+                         'rfa': {'lag_roots': [float(r) for r in aero.roots]}},
+        'flight': {'density': sections['density'],
                    # the deck's flight speed: the airspeed of a run unless one is given
-                   'speed': float(fu.velocity_si(speeds[0])),
-                   'speeds': [float(v) for v in fu.velocity_si(speeds)],
+                   'speed': speed,
+                   'speeds': sections['speeds'],
                    # default flutter scan: a quarter to 1.75 times the flight speed
-                   'flutter_scan': [round(float(fu.velocity_si(speeds[0])) * 0.25, 1),
-                                    round(float(fu.velocity_si(speeds[0])) * 1.75, 1), 301]},
+                   'flutter_scan': [round(speed * 0.25, 1), round(speed * 1.75, 1), 301]},
         'nonlinear_parameters': [],
         'regions': [],
         'nominal_region': 'nominal',
-        'outputs': outputs['list'],
-        'limits': limits,
-        'trim': trim,
-        'gusts': gust,
+        'outputs': sections['outputs'],
+        'limits': sections['limits'],
+        'trim': sections['trim'],
+        'gusts': sections['gusts'],
     }
-    bps = [units.force_si(sw_rows[0]), units.force_si(sw_cols[0])]
-    labels = ['wing_axial_force', 'strut_axial_force']
-    for (name, row), bp, label in zip(params, bps, labels):
+    for (name, row), bp, label in zip(st.params, _breakpoints(st, units), _PARAMETER_LABELS):
         model['nonlinear_parameters'].append({
-            'name': label, 'unit': 'N', 'coefficients': ref(f'parameter_{name}'),
+            'name': label, 'unit': 'N', 'coefficients': _ref(f'parameter_{name}'),
             'breakpoints': [float(bp)]})
-    for cell, sid in cell_system.items():
-        model['regions'].append({'name': region_names[cell], 'cell': list(cell),
-                                 'K': ref(sysname[sid])})
-    report = {
+    for cell, sid in st.cell_system.items():
+        model['regions'].append({'name': _REGION_NAMES[cell], 'cell': list(cell),
+                                 'K': _ref(_stiffness_name(sid))})
+    return model
+
+
+def _breakpoints(st, units):
+    """The switching breakpoint of each nonlinear parameter [N]."""
+    return [units.force_si(x) for x in st.switches]
+
+
+def _report(deck_path, src, st, aero, sections, bending_only):
+    """Stage 7: the import report (written into the model file's header)."""
+    units = src.units
+    return {
         'deck': os.path.basename(deck_path), 'units': f'{units.mass}/{units.length}',
-        'n_modes': nm, 'n_boxes': int(boxes.n), 'mach': mach, 'k': k.tolist(),
-        'reference_length_m': float(units.length_si(b)),
-        'lag_roots': [float(r) for r in roots],
-        'rfa_max_element_error': float(fit.element_error.max()),
-        'rfa_gust_max_element_error': float(fit_g.element_error.max()),
-        'regions': {region_names[c]: f'NLSYSM {sid} ({nlsysm[sid]})'
-                    for c, sid in cell_system.items()},
-        'breakpoints_N': [float(x) for x in bps],
-        'gravity': gravity_note,
-        'frequencies_hz': freqs.tolist(),
+        'n_modes': src.phi.shape[1], 'n_boxes': int(aero.boxes.n), 'mach': aero.mach,
+        'k': aero.k.tolist(),
+        'reference_length_m': float(units.length_si(aero.b)),
+        'lag_roots': [float(r) for r in aero.roots],
+        'rfa_max_element_error': float(aero.fit.element_error.max()),
+        'rfa_gust_max_element_error': float(aero.fit_g.element_error.max()),
+        'regions': {_REGION_NAMES[c]: f'NLSYSM {sid} ({st.nlsysm[sid]})'
+                    for c, sid in st.cell_system.items()},
+        'breakpoints_N': [float(x) for x in _breakpoints(st, units)],
+        'gravity': sections['gravity'],
+        'frequencies_hz': src.f06.frequencies_hz.tolist(),
         'bending_only_splines': sorted(bending_only),
     }
-    timings['total_s'] = time.perf_counter() - t0
-    return ImportResult(model, arrays, report, timings)
 
 
 def _trim_section(deck, grids, phi, mgh, units):

@@ -1,15 +1,19 @@
 """The model: sub-linear systems indexed by nonlinear parameters, and their discrete database.
 
-This package answers "where is the model assembled": the model file read into dataclasses
-(``schema``), each sub-system's continuous state space (``statespace``, Chen & Sulaeman
-eq. 2-4), its zero-order-hold discretization (``discretize``, eq. 5) and the run-time
-database of the preface phase (``database``, sec. III), with the grid of nonlinear
-parameters that says which region a state is in (``regions``).
+This package answers "where is the model assembled": the system as dataclasses (``system``),
+the model file read and validated into them (``schema``), each sub-system's continuous state
+space (``statespace``, Chen & Sulaeman eq. 2-4), its zero-order-hold discretization
+(``discretize``, eq. 5) and the run-time database of the preface phase (``database``,
+sec. III), with the grid of nonlinear parameters that says which region a state is in
+(``regions``).
 
 Modules
 -------
+system
+    :class:`system.Model` and its parts (coordinates, regions, nonlinear parameters,
+    aerodynamics, inputs, outputs): the nonlinear system as data.
 schema
-    The model file (YAML plus arrays) read into :class:`schema.Model`.
+    The model file (YAML plus arrays) read and validated into a :class:`system.Model`.
 statespace
     The continuous state space of one region at one airspeed.
 discretize

@@ -54,7 +54,7 @@ class RegionGrid:
 
     @classmethod
     def of(cls, model_or_subsystems):
-        """The grid of a :class:`~aeroservo_sim.model.schema.Model` or
+        """The grid of a :class:`~aeroservo_sim.model.system.Model` or
         :class:`~aeroservo_sim.model.database.SubSystems`.
         """
         obj = model_or_subsystems

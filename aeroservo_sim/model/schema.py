@@ -1,4 +1,9 @@
-"""Model files: the nonlinear aeroelastic system split into sub-linear systems (regions).
+"""Model files: the reader that validates a model file into the dataclasses of
+:mod:`aeroservo_sim.model.system` (the nonlinear aeroelastic system split into sub-linear
+systems, the regions).
+
+:func:`load_model` reads the file; :func:`model_from_dict` validates its sections in order, one
+function each, and every error names the file and the field.
 
 A model file (YAML, read with :mod:`aeroservo_sim.inputs.safeyaml`: no anchors or aliases, no
 duplicate keys, at most 16 MB) describes, in SI units:
@@ -73,7 +78,6 @@ import json
 import math
 import os
 import unicodedata
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -81,135 +85,15 @@ from ..inputs import limits, safeyaml
 from ..inputs.errors import ModelError
 from ..inputs.fields import FieldReader
 from ..inputs.safearrays import dtype_kind_name, mat_arrays, npz_array, open_npz
+from .system import (Aerodynamics, Coordinate, InputChannel, Model, NonlinearParameter, Output,
+                     Region)
 
-__all__ = ['Model', 'Coordinate', 'NonlinearParameter', 'Region', 'Output', 'InputChannel',
-           'Aerodynamics', 'load_model', 'model_from_dict', 'FORMAT_KEYS']
+__all__ = ['load_model', 'model_from_dict', 'FORMAT_KEYS']
 
 FORMAT_KEYS = {'name', 'description', 'parameters', 'coordinates', 'structure', 'aerodynamics',
                'flight', 'initial', 'inputs', 'nonlinear_parameters', 'scheme', 'regions',
                'nominal_region', 'outputs', 'limits', 'trim', 'gusts'}
 OUTPUT_KINDS = ('displacement', 'velocity', 'acceleration', 'load')
-
-
-@dataclass
-class Coordinate:
-    name: str
-    unit: str
-    description: str = ''
-
-
-@dataclass
-class InputChannel:
-    name: str
-    unit: str
-    force: np.ndarray
-
-
-@dataclass
-class NonlinearParameter:
-    name: str
-    unit: str
-    coefficients: np.ndarray       # on xi
-    rate_coefficients: np.ndarray  # on xi'
-    breakpoints: np.ndarray
-
-
-@dataclass
-class Region:
-    name: str
-    cell: tuple
-    M: np.ndarray
-    B: np.ndarray
-    K: np.ndarray
-    offset_force: np.ndarray
-
-
-@dataclass
-class Output:
-    name: str
-    unit: str
-    kind: str
-    coefficients: np.ndarray
-
-
-@dataclass
-class Aerodynamics:
-    """Aerodynamic model after the Roger fit (``rfa`` is None for ``type: none``)."""
-
-    kind: str
-    reference_length: float
-    rfa: object = None
-    rfa_gust: object = None
-    table_k: np.ndarray = None
-    table_Q: np.ndarray = None
-    table_Qg: np.ndarray = None
-    settings: dict = field(default_factory=dict)
-
-    @property
-    def lag_roots(self):
-        return np.zeros(0) if self.rfa is None else self.rfa.lag_roots
-
-    @property
-    def has_gust(self):
-        return self.rfa_gust is not None
-
-
-@dataclass
-class Model:
-    """A parsed, validated model. Build with :func:`load_model`."""
-
-    source: str
-    name: str
-    description: str
-    parameters: dict
-    coordinates: list
-    aero: Aerodynamics
-    density: float
-    speeds: list
-    inputs: list
-    nonlinear_parameters: list
-    scheme: str
-    regions: list
-    nominal_region: int
-    outputs: list
-    limits: np.ndarray
-    content_hash: str
-    raw: dict = field(repr=False, default=None)
-    speed: float = None
-    initial: dict = field(default_factory=dict)
-    trim: dict = None
-    gusts: list = None
-    flutter_scan: np.ndarray = None
-
-    @property
-    def n(self):
-        return len(self.coordinates)
-
-    @property
-    def coordinate_names(self):
-        return [c.name for c in self.coordinates]
-
-    @property
-    def region_names(self):
-        return [r.name for r in self.regions]
-
-    @property
-    def grid_shape(self):
-        """Cells (switch) or nodes (interpolate) along each nonlinear parameter."""
-        extra = 1 if self.scheme == 'switch' else 0
-        return tuple(p.breakpoints.size + extra for p in self.nonlinear_parameters)
-
-    def with_parameters(self, **values):
-        """The same model with named parameters replaced (for sweeps)."""
-        for name in values:
-            if name not in self.parameters:
-                raise ModelError(f'unknown parameter {name!r}; the model has '
-                                 f'{sorted(self.parameters)}', self.source, 'parameters')
-        raw = dict(self.raw)
-        params = dict(raw.get('parameters') or {})
-        params.update({k: float(v) for k, v in values.items()})
-        raw['parameters'] = params
-        return model_from_dict(raw, self.source, base_dir=os.path.dirname(self.source))
 
 
 def load_model(path, parameters=None):
@@ -328,24 +212,103 @@ def _content_hash(raw, extra_bytes=b''):
 
 
 def model_from_dict(raw, source='<model>', base_dir='.'):
-    """Validate a model given as a dict (the parsed YAML). See the module docstring."""
+    """Validate a model given as a dict (the parsed YAML). See the module docstring.
+
+    The sections are read in a fixed order (the first problem is the one reported), each by
+    its own function; a later section may use what an earlier one gave (the coordinate
+    names, the named parameters in expressions).
+
+    Parameters
+    ----------
+    raw : dict
+        The parsed model file.
+    source : str
+        The file it came from (named in every error).
+    base_dir : str
+        The folder array and table files are read from.
+
+    Returns
+    -------
+    Model
+
+    Raises
+    ------
+    ModelError
+        Naming the file and the field, for anything malformed.
+    """
     r = _Reader(source, {}, base_dir)
     r.mapping(raw, 'top level', required=('coordinates', 'structure'), allowed=FORMAT_KEYS)
     model_name = _model_name(r, raw.get('name', os.path.basename(source)))
-    description = raw.get('description', '')
-    if isinstance(description, (dict, list)):
-        r.fail('description', f'expected text, got a {type(description).__name__}')
-    # named parameters, in order, each may use the earlier ones
+    description = _description(r, raw.get('description', ''))
+    params = _parameters(r, raw.get('parameters') or {})
+    coords = _coordinates(r, raw['coordinates'])
+    names = [c.name for c in coords]
+    M, B, K = _structure(r, raw['structure'], len(names))
+    density, speeds, run_speed, scan = _flight(r, raw.get('flight') or {})
+    initial = _initial(r, raw.get('initial') or {}, names)
+    aero, aero_bytes = _aerodynamics(r, raw.get('aerodynamics') or {'type': 'none'}, names,
+                                     base_dir)
+    inputs = _inputs(r, raw.get('inputs') or [], names)
+    scheme = raw.get('scheme', 'switch')
+    if scheme not in ('switch', 'interpolate'):
+        r.fail('scheme', f"must be 'switch' or 'interpolate', got {scheme!r}")
+    nlps = _nonlinear_parameters(r, raw.get('nonlinear_parameters') or [], names, scheme)
+    shape, n_cells = _grid(r, nlps, scheme)
+    regions = _regions(r, raw.get('regions'), names, shape, n_cells, M, B, K)
+    nominal = _nominal_region(r, raw.get('nominal_region', regions[0].name), regions)
+    outputs = _outputs(r, raw.get('outputs'), coords)
+    bounds = _limits(r, raw.get('limits') or {}, names)
+    _check_database_size(r, len(names), aero, inputs, outputs, regions)
+    trim = _trim(r, raw.get('trim'), names)
+    gusts = _gusts(r, raw.get('gusts'))
+    content_hash = _content_hash(raw, aero_bytes + b''.join(
+        r.array_bytes[k] for k in sorted(r.array_bytes)))
+    return Model(source=source, name=model_name, description=description, parameters=params,
+                 coordinates=coords, aero=aero, density=density, speeds=speeds, inputs=inputs,
+                 nonlinear_parameters=nlps, scheme=scheme, regions=regions,
+                 nominal_region=nominal, outputs=outputs, limits=bounds, trim=trim,
+                 flutter_scan=scan, gusts=gusts, speed=run_speed, initial=initial,
+                 content_hash=content_hash, raw=raw, base_dir=base_dir,
+                 reader=model_from_dict)
+
+
+def _model_name(r, value):
+    """The model ``name``: text without path separators or control characters."""
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        r.fail('name', f'expected text, got {type(value).__name__}')
+    name = str(value)
+    if not name.strip():
+        r.fail('name', 'expected a non-empty string')
+    if len(name) > limits.NAME_CHARS:
+        r.fail('name', f'has {len(name)} characters; at most {limits.NAME_CHARS}')
+    bad = sorted({c for c in name if c in '/\\' or unicodedata.category(c) == 'Cc'})
+    if bad:
+        r.fail('name', f'may not contain path separators or control characters, got '
+                       f'{"".join(bad)!r}')
+    return name
+
+
+def _description(r, value):
+    """The free-text ``description`` (a number is shown as its text; a list is refused)."""
+    if isinstance(value, (dict, list)):
+        r.fail('description', f'expected text, got a {type(value).__name__}')
+    return str(value)
+
+
+def _parameters(r, praw):
+    """The named ``parameters``, in order: each may use the earlier ones (``r.names``)."""
     params = {}
-    praw = raw.get('parameters') or {}
     r.mapping(praw, 'parameters')
     for key, value in praw.items():
         if not isinstance(key, str) or not key.isidentifier():
             r.fail('parameters', f'parameter name {key!r} is not an identifier')
         params[key] = r.number(value, f'parameters.{key}')
         r.names = params
-    # coordinates
-    craw = raw['coordinates']
+    return params
+
+
+def _coordinates(r, craw):
+    """The ``coordinates``: a non-empty list of ``{name, unit, description}``, names unique."""
     if not isinstance(craw, list) or not craw:
         r.fail('coordinates', 'expected a non-empty list of {name, unit}')
     if len(craw) > limits.COORDINATES:
@@ -359,10 +322,12 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
         if name in [x.name for x in coords]:
             r.fail(f'coordinates[{i}].name', f'duplicate coordinate {name!r}')
         coords.append(Coordinate(name, str(c.get('unit', '')), str(c.get('description', ''))))
-    names = [c.name for c in coords]
-    n = len(names)
-    # structure
-    s = r.mapping(raw['structure'], 'structure', required=('M', 'K'), allowed={'M', 'B', 'K'})
+    return coords
+
+
+def _structure(r, sraw, n):
+    """``structure``: M (symmetric positive definite), B (zero if absent) and K, n x n each."""
+    s = r.mapping(sraw, 'structure', required=('M', 'K'), allowed={'M', 'B', 'K'})
     M = r.matrix(s['M'], 'structure.M', n)
     K = r.matrix(s['K'], 'structure.K', n)
     B = r.matrix(s['B'], 'structure.B', n) if 'B' in s else np.zeros((n, n))
@@ -370,9 +335,14 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
         r.fail('structure.M', 'mass matrix must be symmetric')
     if np.any(np.linalg.eigvalsh(0.5 * (M + M.T)) <= 0):
         r.fail('structure.M', 'mass matrix must be positive definite')
-    # flight condition
-    f = r.mapping(raw.get('flight') or {}, 'flight',
-                  allowed={'density', 'speed', 'speeds', 'flutter_scan'})
+    return M, B, K
+
+
+def _flight(r, fraw):
+    """``flight``: ``(density, speeds, speed, flutter_scan)``; the run airspeed ``speed`` is
+    added to ``speeds`` (the airspeeds built in advance) when it is not one of them.
+    """
+    f = r.mapping(fraw, 'flight', allowed={'density', 'speed', 'speeds', 'flutter_scan'})
     scan = None
     if 'flutter_scan' in f:
         sv = r.vector(f['flutter_scan'], 'flight.flutter_scan', 3)
@@ -399,29 +369,38 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
                                    f'{run_speed}')
         if not any(abs(u - run_speed) <= 1e-9 * run_speed for u in speeds):
             speeds.append(run_speed)
+    return density, speeds, run_speed, scan
+
+
+def _initial(r, iraw, names):
+    """``initial``: ``{name: value}`` of coordinates and their rates (``alpha_dot``)."""
     rates = names + [f'{q}_dot' for q in names]
     initial = {}
-    for key, value in r.mapping(raw.get('initial') or {}, 'initial').items():
+    for key, value in r.mapping(iraw, 'initial').items():
         if key not in rates:
             r.fail(f'initial.{key}', f'unknown coordinate or rate; use one of {rates}')
         initial[key] = r.number(value, f'initial.{key}')
-    aero, aero_bytes = _aerodynamics(r, raw.get('aerodynamics') or {'type': 'none'}, names,
-                                     base_dir)
-    # external inputs
+    return initial
+
+
+def _inputs(r, iraw, names):
+    """``inputs``: external generalized forces ``{name, unit, force}``."""
     inputs = []
-    for i, inp in enumerate(raw.get('inputs') or []):
+    for i, inp in enumerate(iraw):
         field_ = f'inputs[{i}]'
         r.mapping(inp, field_, required=('name', 'force'), allowed={'name', 'unit', 'force'})
         inputs.append(InputChannel(r.text(inp['name'], field_ + '.name'), str(inp.get('unit', '')),
                                    r.by_coordinate(inp['force'], field_ + '.force', names)))
-    # nonlinear parameters and the grid
-    scheme = raw.get('scheme', 'switch')
-    if scheme not in ('switch', 'interpolate'):
-        r.fail('scheme', f"must be 'switch' or 'interpolate', got {scheme!r}")
-    nlps = []
-    nraw = raw.get('nonlinear_parameters') or []
+    return inputs
+
+
+def _nonlinear_parameters(r, nraw, names, scheme):
+    """``nonlinear_parameters``: V = c . xi + c_rate . xi' with strictly increasing
+    breakpoints (at least two for ``scheme: interpolate``).
+    """
     if not isinstance(nraw, list):
         r.fail('nonlinear_parameters', 'expected a list')
+    nlps = []
     for i, p in enumerate(nraw):
         field_ = f'nonlinear_parameters[{i}]'
         r.mapping(p, field_, required=('name', 'breakpoints'),
@@ -442,48 +421,36 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
             r.fail(field_ + '.breakpoints', f'must be strictly increasing, got {bps.tolist()}')
         nlps.append(NonlinearParameter(r.text(p['name'], field_ + '.name'),
                                        str(p.get('unit', '')), coef, rate, bps))
+    return nlps
+
+
+def _grid(r, nlps, scheme):
+    """The grid of the nonlinear parameters: its shape (cells or nodes along each) and size."""
     extra = 1 if scheme == 'switch' else 0
     shape = tuple(p.breakpoints.size + extra for p in nlps)
     n_cells = math.prod(shape)
     if n_cells > limits.REGIONS:
         r.fail('nonlinear_parameters', f'the grid {list(shape)} has {n_cells} cells; at most '
                                        f'{limits.REGIONS} sub-linear systems are allowed')
-    regions = _regions(r, raw.get('regions'), names, shape, n_cells, M, B, K)
-    nominal = raw.get('nominal_region', regions[0].name)
-    if nominal not in [x.name for x in regions]:
-        r.fail('nominal_region', f'unknown region {nominal!r}; regions are '
-                                 f'{[x.name for x in regions]}')
-    outputs = _outputs(r, raw.get('outputs'), coords)
-    bounds = np.full(n, np.inf)
-    for key, v in (r.mapping(raw.get('limits') or {}, 'limits')).items():
+    return shape, n_cells
+
+
+def _nominal_region(r, nominal, regions):
+    """The index of ``nominal_region`` (default: the first region)."""
+    region_names = [x.name for x in regions]
+    if nominal not in region_names:
+        r.fail('nominal_region', f'unknown region {nominal!r}; regions are {region_names}')
+    return region_names.index(nominal)
+
+
+def _limits(r, lraw, names):
+    """``limits``: a positive divergence bound per named coordinate (inf for the others)."""
+    bounds = np.full(len(names), np.inf)
+    for key, v in (r.mapping(lraw, 'limits')).items():
         if key not in names:
             r.fail('limits', f'unknown coordinate {key!r}; coordinates are {names}')
         bounds[names.index(key)] = r.number(v, f'limits.{key}', positive=True)
-    _check_database_size(r, n, aero, inputs, outputs, regions)
-    return Model(source=source, name=model_name, description=str(description), parameters=params,
-                 coordinates=coords, aero=aero, density=density, speeds=speeds, inputs=inputs,
-                 nonlinear_parameters=nlps, scheme=scheme, regions=regions,
-                 nominal_region=[x.name for x in regions].index(nominal), outputs=outputs,
-                 limits=bounds, trim=_trim(r, raw.get('trim'), names), flutter_scan=scan,
-                 gusts=_gusts(r, raw.get('gusts')), speed=run_speed, initial=initial,
-                 content_hash=_content_hash(raw, aero_bytes + b''.join(
-                     r.array_bytes[k] for k in sorted(r.array_bytes))), raw=raw)
-
-
-def _model_name(r, value):
-    """The model ``name``: text without path separators or control characters."""
-    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
-        r.fail('name', f'expected text, got {type(value).__name__}')
-    name = str(value)
-    if not name.strip():
-        r.fail('name', 'expected a non-empty string')
-    if len(name) > limits.NAME_CHARS:
-        r.fail('name', f'has {len(name)} characters; at most {limits.NAME_CHARS}')
-    bad = sorted({c for c in name if c in '/\\' or unicodedata.category(c) == 'Cc'})
-    if bad:
-        r.fail('name', f'may not contain path separators or control characters, got '
-                       f'{"".join(bad)!r}')
-    return name
+    return bounds
 
 
 def _check_database_size(r, n, aero, inputs, outputs, regions):
@@ -607,6 +574,14 @@ def _outputs(r, oraw, coords):
 
 
 def _aerodynamics(r, a, names, base_dir):
+    """``aerodynamics``: the force table (Theodorsen's or a file's) and its Roger fit.
+
+    Returns
+    -------
+    aero : Aerodynamics
+    table_bytes : bytes
+        The table file's content (part of the content hash; empty without a file).
+    """
     from ..aero.rfa import default_lag_roots, roger_fit
     r.mapping(a, 'aerodynamics', allowed={'type', 'semichord', 'elastic_axis', 'hinge', 'dofs',
                                           'gust', 'rfa', 'file', 'reference_length'})
@@ -618,56 +593,9 @@ def _aerodynamics(r, a, names, base_dir):
                         allowed={'lag_roots', 'k_max', 'n_k'})
     extra = b''
     if kind == 'theodorsen':
-        from ..aero.theodorsen import AirfoilGeometry, airfoil_gaf
-        r.mapping(a, 'aerodynamics', required=('semichord', 'elastic_axis', 'dofs'))
-        b = r.number(a['semichord'], 'aerodynamics.semichord', positive=True)
-        ea = r.number(a['elastic_axis'], 'aerodynamics.elastic_axis')
-        hinge = r.number(a['hinge'], 'aerodynamics.hinge') if 'hinge' in a else None
-        try:
-            geom = AirfoilGeometry(b, ea, hinge)
-        except ValueError as exc:
-            r.fail('aerodynamics', str(exc))
-        dofs = r.mapping(a['dofs'], 'aerodynamics.dofs', allowed={'plunge', 'pitch', 'flap'})
-        which = {'plunge': 'h', 'pitch': 'alpha', 'flap': 'beta'}
-        theo = []
-        for coord in names:
-            hits = [which[k] for k, v in dofs.items() if v == coord]
-            theo.append(hits[0] if hits else None)
-        for key, v in dofs.items():
-            if v not in names:
-                r.fail(f'aerodynamics.dofs.{key}', f'unknown coordinate {v!r}; coordinates '
-                                                   f'are {names}')
-        if 'flap' in dofs and hinge is None:
-            r.fail('aerodynamics.hinge', 'a flap needs the hinge position c')
-        k_max = r.number(rfa_cfg.get('k_max', 3.0), 'aerodynamics.rfa.k_max', positive=True)
-        n_k = r.number(rfa_cfg.get('n_k', 61), 'aerodynamics.rfa.n_k', positive=True)
-        if not 2 <= n_k <= limits.REDUCED_FREQUENCIES or n_k != int(n_k):
-            r.fail('aerodynamics.rfa.n_k', f'must be a whole number from 2 to '
-                                           f'{limits.REDUCED_FREQUENCIES}, got {n_k:g}')
-        n_k = int(n_k)
-        if 16 * n_k * len(names) ** 2 > limits.ARRAY_BYTES:
-            r.fail('aerodynamics.rfa.n_k', f'{n_k} reduced frequencies of a {len(names)}-'
-                                           'coordinate force table need more than '
-                                           f'{limits.ARRAY_BYTES // limits.MIB} MB')
-        k = np.linspace(0.0, k_max, n_k)
-        present = [t for t in theo if t is not None]
-        Qs, Qgs = airfoil_gaf(k, geom, present)
-        # embed in the model's coordinates (coordinates without aerodynamics get zeros)
-        pos = [i for i, t in enumerate(theo) if t is not None]
-        Q = np.zeros((k.size, len(names), len(names)), complex)
-        Q[np.ix_(range(k.size), pos, pos)] = Qs
-        Qg = np.zeros((k.size, len(names), 1), complex)
-        Qg[:, pos, :] = Qgs
-        ref = b
+        k, Q, Qg, ref, k_max = _theodorsen_table(r, a, rfa_cfg, names)
     elif kind == 'tabulated':
-        r.mapping(a, 'aerodynamics', required=('file', 'reference_length'))
-        ref = r.number(a['reference_length'], 'aerodynamics.reference_length', positive=True)
-        path = os.path.join(base_dir, r.text(a['file'], 'aerodynamics.file'))
-        try:
-            k, Q, Qg, extra = _read_gaf_table(path, len(names))
-        except ModelError as exc:     # name the model file and field, then the table's problem
-            r.fail('aerodynamics.file', str(exc))
-        k_max = float(k[-1])
+        k, Q, Qg, ref, k_max, extra = _tabulated_table(r, a, names, base_dir)
     else:
         r.fail('aerodynamics.type', f"must be 'theodorsen', 'tabulated' or 'none', got {kind!r}")
     if 'lag_roots' in rfa_cfg:
@@ -687,6 +615,76 @@ def _aerodynamics(r, a, names, base_dir):
         r.fail('aerodynamics.gust', 'gust: true needs a gust column Qhg in the table')
     return Aerodynamics(kind, ref, rfa, rfa_g, k, Q, Qg,
                         {'lag_roots': list(map(float, roots)), 'k_max': float(k_max)}), extra
+
+
+def _theodorsen_table(r, a, rfa_cfg, names):
+    """``type: theodorsen``: the airfoil's forces at ``rfa.n_k`` reduced frequencies from 0 to
+    ``rfa.k_max``, embedded in the model's coordinates (zeros where a coordinate has none).
+
+    Returns ``(k, Q, Qg, reference_length, k_max)``.
+
+    References
+    ----------
+    T. Theodorsen, "General theory of aerodynamic instability and the mechanism of flutter",
+    NACA Report 496, 1935.
+    """
+    from ..aero.theodorsen import AirfoilGeometry, airfoil_gaf
+    r.mapping(a, 'aerodynamics', required=('semichord', 'elastic_axis', 'dofs'))
+    b = r.number(a['semichord'], 'aerodynamics.semichord', positive=True)
+    ea = r.number(a['elastic_axis'], 'aerodynamics.elastic_axis')
+    hinge = r.number(a['hinge'], 'aerodynamics.hinge') if 'hinge' in a else None
+    try:
+        geom = AirfoilGeometry(b, ea, hinge)
+    except ValueError as exc:
+        r.fail('aerodynamics', str(exc))
+    dofs = r.mapping(a['dofs'], 'aerodynamics.dofs', allowed={'plunge', 'pitch', 'flap'})
+    which = {'plunge': 'h', 'pitch': 'alpha', 'flap': 'beta'}
+    theo = []
+    for coord in names:
+        hits = [which[k] for k, v in dofs.items() if v == coord]
+        theo.append(hits[0] if hits else None)
+    for key, v in dofs.items():
+        if v not in names:
+            r.fail(f'aerodynamics.dofs.{key}', f'unknown coordinate {v!r}; coordinates '
+                                               f'are {names}')
+    if 'flap' in dofs and hinge is None:
+        r.fail('aerodynamics.hinge', 'a flap needs the hinge position c')
+    k_max = r.number(rfa_cfg.get('k_max', 3.0), 'aerodynamics.rfa.k_max', positive=True)
+    n_k = r.number(rfa_cfg.get('n_k', 61), 'aerodynamics.rfa.n_k', positive=True)
+    if not 2 <= n_k <= limits.REDUCED_FREQUENCIES or n_k != int(n_k):
+        r.fail('aerodynamics.rfa.n_k', f'must be a whole number from 2 to '
+                                       f'{limits.REDUCED_FREQUENCIES}, got {n_k:g}')
+    n_k = int(n_k)
+    if 16 * n_k * len(names) ** 2 > limits.ARRAY_BYTES:
+        r.fail('aerodynamics.rfa.n_k', f'{n_k} reduced frequencies of a {len(names)}-'
+                                       'coordinate force table need more than '
+                                       f'{limits.ARRAY_BYTES // limits.MIB} MB')
+    k = np.linspace(0.0, k_max, n_k)
+    present = [t for t in theo if t is not None]
+    Qs, Qgs = airfoil_gaf(k, geom, present)
+    # embed in the model's coordinates (coordinates without aerodynamics get zeros)
+    pos = [i for i, t in enumerate(theo) if t is not None]
+    Q = np.zeros((k.size, len(names), len(names)), complex)
+    Q[np.ix_(range(k.size), pos, pos)] = Qs
+    Qg = np.zeros((k.size, len(names), 1), complex)
+    Qg[:, pos, :] = Qgs
+    return k, Q, Qg, b, k_max
+
+
+def _tabulated_table(r, a, names, base_dir):
+    """``type: tabulated``: the forces of a table file (:func:`_read_gaf_table`).
+
+    Returns ``(k, Q, Qg, reference_length, k_max, file_bytes)``; ``Qg`` None without a gust
+    column.
+    """
+    r.mapping(a, 'aerodynamics', required=('file', 'reference_length'))
+    ref = r.number(a['reference_length'], 'aerodynamics.reference_length', positive=True)
+    path = os.path.join(base_dir, r.text(a['file'], 'aerodynamics.file'))
+    try:
+        k, Q, Qg, extra = _read_gaf_table(path, len(names))
+    except ModelError as exc:     # name the model file and field, then the table's problem
+        r.fail('aerodynamics.file', str(exc))
+    return k, Q, Qg, ref, float(k[-1]), extra
 
 
 def _read_gaf_table(path, n):

@@ -34,7 +34,7 @@ Shutdown
     SIGKILL leaves an unfinished bag: every ``CHECKPOINT`` (0.5 s) what was recorded is put
     into the file (the mcap chunk closed and flushed, the sqlite3 transaction committed), and
     the description is kept beside it (``aeroservo_recording.json``), so
-    :func:`aeroservo_sim.bags.reader.recover_bag` (run by ``aeroservo-sim run`` and ``analyze``)
+    :func:`aeroservo_sim.bags.recovery.recover_bag` (run by ``aeroservo-sim run`` and ``analyze``)
     rebuilds a complete bag that loses at most the last half second.
 Errors
     An existing ``output`` folder is never overwritten: one-line error, exit status 2.
@@ -55,8 +55,9 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 
 from ..inputs.errors import InputError
 from ..runtime.parameters import RECORDER
+from ..runtime.recording import RecorderConfig
 from ..runtime.runs import RunFilter
-from ..vocabulary import CUSTOM_PREFIX, MODES, RECORDING_SIDECAR as SIDECAR, STORAGES
+from ..vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR as SIDECAR, STORAGES
 from . import qos
 from .params import declare_all
 from .spin import run_node
@@ -152,6 +153,25 @@ def _deep(profile, depth):
                       liveliness_lease_duration=profile.liveliness_lease_duration)
 
 
+def _recorded_topics(cfg):
+    """``(parameter, message type, profile of the publisher)`` of every recorded topic, the
+    per-step topics first.
+    """
+    measurement = qos.for_mode(cfg.mode, 'measurement', cfg.lockstep_reliability)
+    command = qos.for_mode(cfg.mode, 'command', cfg.lockstep_reliability)
+    topics = [('clock_topic', Clock, qos.CLOCK_RECORD)] if cfg.sim_time else []
+    return topics + [('sensors_topic', Float64MultiArray, measurement),
+                     ('parameters_topic', Float64MultiArray, measurement),
+                     ('region_topic', Int32, measurement),
+                     ('state_topic', Float64MultiArray, measurement),
+                     ('command_topic', Float64MultiArray, command),
+                     ('gust_topic', Float64MultiArray, qos.COMMAND),
+                     ('pilot_topic', Float64MultiArray, qos.COMMAND),
+                     ('status_topic', String, qos.STATUS),
+                     ('info_topic', String, qos.METADATA),
+                     ('schedule_topic', String, qos.METADATA)]
+
+
 class RecorderNode(Node):
     """Subscribes to the plant graph's topics and writes every message into a rosbag2."""
 
@@ -159,71 +179,49 @@ class RecorderNode(Node):
         super().__init__('recorder_node', **kwargs)
         self.writer = None
         self._closed = False
-        self.params = p = declare_all(self, RECORDER)
-        # -- checks -------------------------------------------------------------------------
-        if not p['output']:
-            raise InputError('no bag folder given (parameter output)', 'recorder_node',
-                             'output')
-        output = os.path.abspath(os.path.expanduser(p['output']))
-        if os.path.exists(output):
-            raise InputError('the bag folder exists already; not overwriting it', output)
-        if p['storage'] not in STORAGES:
-            raise InputError(f'must be one of {STORAGES}, got {p["storage"]!r}',
-                             'recorder_node', 'storage')
-        try:
-            run_parameters = json.loads(p['run_parameters'] or '{}')
-        except ValueError as exc:
-            raise InputError(f'not JSON: {exc}', 'recorder_node', 'run_parameters') from None
-        if not isinstance(run_parameters, dict):
-            raise InputError('must be a JSON object', 'recorder_node', 'run_parameters')
-        mode = p['mode'] or run_parameters.get('mode') or 'lockstep'
-        if mode not in MODES:
-            raise InputError(f'must be one of {MODES}, got {mode!r}', 'recorder_node', 'mode')
-        self.mode = mode
-        reliability = (p['lockstep_reliability'] or run_parameters.get('lockstep_reliability')
-                       or 'reliable')
-        if reliability not in qos.RELIABILITIES:
-            raise InputError(f'must be one of {qos.RELIABILITIES}, got {reliability!r}',
-                             'recorder_node', 'lockstep_reliability')
-        self.sim_time = mode != 'realtime'
-        self.run_parameters = run_parameters
+        # -- parameters ---------------------------------------------------------------------
+        self.cfg = cfg = RecorderConfig.from_parameters(declare_all(self, RECORDER))
+        # -- core objects: the bag, with a connection per topic ------------------------------
         self.plant_info = None
         self.stamp = 0                   # ns; the latest /clock in sim time
         self.state = 'waiting'
         self._ready_since = None
-        # -- the bag ------------------------------------------------------------------------
+        self._runs = RunFilter(cfg.run_id)
+        topics = _recorded_topics(cfg)
+        self._open_bag(topics)
+        # -- subscriptions (raw CDR bytes straight into the writer) and recorder_status -----
+        self._required = self._subscribe(topics)
+        self.pub_status = self.create_publisher(String, cfg.topics['recorder_status_topic'],
+                                                qos.METADATA)
+        # -- timers: on wall time (sim time may not run yet) ---------------------------------
+        wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        self._status_timer = self.create_timer(0.05, self._check_ready, clock=wall)
+        self.create_timer(0.5, self._publish_status, clock=wall)
+        self.create_timer(CHECKPOINT, self._checkpoint, clock=wall)
+        self._publish_status()
+        self.get_logger().info(
+            f'recording {len(topics)} topics to {cfg.output} ({cfg.storage}, {cfg.mode} mode, '
+            f'{"sim" if cfg.sim_time else "system"} time stamps)')
+
+    def _open_bag(self, topics):
+        """Create the bag, a connection per topic (and ``/run_parameters``), its description,
+        and the ``run_parameters`` message.
+        """
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.errors import WriterError
         from rosbags.typesys import Stores, get_typestore
+        cfg = self.cfg
         typestore = get_typestore(Stores.ROS2_KILTED)
-        plugin = StoragePlugin.MCAP if p['storage'] == 'mcap' else StoragePlugin.SQLITE3
-        writer = Writer(output, version=Writer.VERSION_LATEST, storage_plugin=plugin)
+        plugin = StoragePlugin.MCAP if cfg.storage == 'mcap' else StoragePlugin.SQLITE3
+        writer = Writer(cfg.output, version=Writer.VERSION_LATEST, storage_plugin=plugin)
         try:
             writer.open()
         except (WriterError, OSError) as exc:
-            raise InputError(f'cannot create the bag: {exc}', output) from None
+            raise InputError(f'cannot create the bag: {exc}', cfg.output) from None
         self.writer = writer
-        self.output = output
-        depth = p['history_depth']
-        measurement = qos.for_mode(mode, 'measurement', reliability)
-        command = qos.for_mode(mode, 'command', reliability)
-        # (parameter, type, profile of the publisher); every per-step topic first
-        topics = [('clock_topic', Clock, qos.CLOCK_RECORD)] if self.sim_time else []
-        topics += [('sensors_topic', Float64MultiArray, measurement),
-                   ('parameters_topic', Float64MultiArray, measurement),
-                   ('region_topic', Int32, measurement),
-                   ('state_topic', Float64MultiArray, measurement),
-                   ('command_topic', Float64MultiArray, command),
-                   ('gust_topic', Float64MultiArray, qos.COMMAND),
-                   ('pilot_topic', Float64MultiArray, qos.COMMAND),
-                   ('status_topic', String, qos.STATUS),
-                   ('info_topic', String, qos.METADATA),
-                   ('schedule_topic', String, qos.METADATA)]
         self.connections = {}
-        self._required = []
-        self._runs = RunFilter(p['run_id'])
         for key, msg_type, profile in topics:
-            name = self._resolve(p[key])
+            name = self._resolve(cfg.topics[key])
             self.connections[name] = writer.add_connection(
                 name, _TYPES[msg_type], typestore=typestore,
                 offered_qos_profiles=[_bag_qos(profile)])
@@ -231,15 +229,17 @@ class RecorderNode(Node):
             '/' + RUN_PARAMETERS_TOPIC, _TYPES[String], typestore=typestore,
             offered_qos_profiles=[_bag_qos(qos.METADATA)])
         self.connections[run_conn.topic] = run_conn
-        write = writer.write
-        now = time.time_ns
-        self._counts = {}
         self._write_custom()
-        write(run_conn, 0 if self.sim_time else now(),
-              serialize_message(String(data=json.dumps(run_parameters))))
-        # -- subscriptions: raw CDR bytes straight into the writer ---------------------------
+        writer.write(run_conn, 0 if cfg.sim_time else time.time_ns(),
+                     serialize_message(String(data=json.dumps(cfg.run_parameters))))
+
+    def _subscribe(self, topics):
+        """A raw subscription per topic; returns ``[(name, subscription)]`` of those that must
+        be matched before recording (the plant's per-step topics).
+        """
+        write, now, required = self.writer.write, time.time_ns, []
         for key, msg_type, profile in topics:
-            name = self._resolve(p[key])
+            name = self._resolve(self.cfg.topics[key])
             conn = self.connections[name]
             if key == 'clock_topic':
                 callback = self._clock_callback(conn)
@@ -247,28 +247,18 @@ class RecorderNode(Node):
                 callback = self._info_callback(conn)
             else:
                 callback = self._writer_callback(conn, write, now)
-            sub = self.create_subscription(msg_type, name, callback, _deep(profile, depth),
-                                           raw=True)
+            sub = self.create_subscription(msg_type, name, callback,
+                                           _deep(profile, self.cfg.history_depth), raw=True)
             if key in ('sensors_topic', 'parameters_topic', 'region_topic', 'clock_topic'):
-                self._required.append((name, sub))
-        # -- recorder_status (latched JSON), on wall time: sim time may not run yet ----------
-        self.pub_status = self.create_publisher(String, p['recorder_status_topic'],
-                                                qos.METADATA)
-        wall = RosClock(clock_type=ClockType.STEADY_TIME)
-        self._status_timer = self.create_timer(0.05, self._check_ready, clock=wall)
-        self.create_timer(0.5, self._publish_status, clock=wall)
-        self.create_timer(CHECKPOINT, self._checkpoint, clock=wall)
-        self._publish_status()
-        self.get_logger().info(
-            f'recording {len(topics)} topics to {output} ({p["storage"]}, {mode} mode, '
-            f'{"sim" if self.sim_time else "system"} time stamps)')
+                required.append((name, sub))
+        return required
 
     def _resolve(self, topic):
         return self.resolve_topic_name(topic)
 
     def _writer_callback(self, conn, write, now):
         """Write the raw message, stamped with sim time (the latest /clock) or the system clock."""
-        if self.sim_time:
+        if self.cfg.sim_time:
             def on_message(data):
                 write(conn, self.stamp, data)
         else:
@@ -291,14 +281,14 @@ class RecorderNode(Node):
 
     def _info_callback(self, conn):
         def on_info(data):
-            self.writer.write(conn, self.stamp if self.sim_time else time.time_ns(), data)
+            self.writer.write(conn, self.stamp if self.cfg.sim_time else time.time_ns(), data)
             try:
                 info = json.loads(deserialize_message(data, String).data)
                 run_id = info.get('run_id')
             except (ValueError, TypeError, AttributeError) as exc:
                 self.get_logger().warning(f'plant_info is not a JSON object: {exc}')
                 return
-            publishers = self.count_publishers(self._resolve(self.params['info_topic']))
+            publishers = self.count_publishers(self._resolve(self.cfg.topics['info_topic']))
             if not self._runs.accept(run_id, publishers):
                 self.get_logger().warning(f'ignored the plant_info of another run ({run_id!r}): '
                                           'the metadata stay those of this run')
@@ -328,9 +318,9 @@ class RecorderNode(Node):
 
     def status(self):
         """The recorder's state, output and per-topic counts (the recorder_status JSON)."""
-        return {'state': self.state, 'run_id': self.params['run_id'] or None,
-                'output': self.output, 'storage': self.params['storage'],
-                'mode': self.mode, 'sim_time_ns': self.stamp,
+        return {'state': self.state, 'run_id': self.cfg.run_id or None,
+                'output': self.cfg.output, 'storage': self.cfg.storage,
+                'mode': self.cfg.mode, 'sim_time_ns': self.stamp,
                 'matched': {name: sub.get_publisher_count() for name, sub in self._required},
                 'counts': self.counts()}
 
@@ -342,15 +332,15 @@ class RecorderNode(Node):
         info = self.plant_info or {}
         custom = {'model_hash': str(info.get('model_hash', '')),
                   'model': str(info.get('model', '')),
-                  'run_parameters': json.dumps(self.run_parameters),
+                  'run_parameters': json.dumps(self.cfg.run_parameters),
                   'plant_info': json.dumps(info) if info else '',
-                  'mode': self.mode, 'time_source': 'sim' if self.sim_time else 'system',
+                  'mode': self.cfg.mode, 'time_source': 'sim' if self.cfg.sim_time else 'system',
                   'namespace': self.get_namespace(), 'run_id': str(info.get('run_id', ''))}
         for key, value in custom.items():
             self.writer.set_custom_data(CUSTOM_PREFIX + key, value)
         # the same, next to the storage file, written atomically: a recording killed before
-        # it could write metadata.yaml keeps its description (bag.recover_bag reads it)
-        sidecar = os.path.join(self.output, SIDECAR)
+        # it could write metadata.yaml keeps its description (bags.recovery.recover_bag reads it)
+        sidecar = os.path.join(self.cfg.output, SIDECAR)
         tmp = sidecar + '.tmp'
         with open(tmp, 'w') as f:
             json.dump({CUSTOM_PREFIX + k: v for k, v in custom.items()}, f)
@@ -360,7 +350,7 @@ class RecorderNode(Node):
         """Put what has been recorded so far into the file (at most ``CHECKPOINT`` s of it is
         held in memory): the pending mcap chunk is closed and flushed, or the sqlite3
         transaction committed. A SIGKILL then loses at most the last checkpoint period, and
-        :func:`aeroservo_sim.bags.reader.recover_bag` rebuilds a complete bag from the rest.
+        :func:`aeroservo_sim.bags.recovery.recover_bag` rebuilds a complete bag from the rest.
         """
         storage = getattr(self.writer, 'storage', None)
         if storage is None or self._closed:
@@ -390,7 +380,7 @@ class RecorderNode(Node):
         self.writer.close()
         # print, not the ROS logger: the context is shut down by now (no /rosout)
         print(f'[recorder_node] bag closed in {1e3 * (time.perf_counter() - t0):.0f} ms: '
-              f'{self.output}, {sum(counts.values())} messages ('
+              f'{self.cfg.output}, {sum(counts.values())} messages ('
               + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')',
               file=sys.stderr, flush=True)
 

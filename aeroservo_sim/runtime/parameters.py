@@ -8,15 +8,17 @@ is read-only, so ``ros2 param set`` refuses a change that would have no effect.
 The nodes declare exactly these (:func:`aeroservo_sim.nodes.params.declare_all`), the CLI
 checks a ``--params`` file against them, ``config/aeroservo_sim.yaml`` lists them with these
 defaults (checked by ``test_defaults``), and :class:`PlantConfig` validates the plant's values
-once, naming the parameter in the error; the README's parameter tables are
-:func:`markdown_tables` (``python -m aeroservo_sim.runtime.parameters``, checked by
-``test_defaults``). Plain Python: no rclpy.
+once, naming the parameter in the error; the parameter tables of the documentation
+(``docs/reference/parameters.md``) are :func:`markdown_tables` (``python -m
+aeroservo_sim.runtime.parameters``, checked by ``test_defaults``). Plain Python: no rclpy.
 """
+import math
 from dataclasses import dataclass, field
 
 from .. import defaults
+from ..inputs import limits
 from ..inputs.errors import InputError
-from ..vocabulary import BACKENDS, MODES, RELIABILITIES, STORAGES, SWITCHING_MODES
+from ..vocabulary import BACKENDS, MODES, RELIABILITIES, STORAGES, SWITCHING_MODES, TRIM_SOURCES
 from .timing import StepSchedule
 
 __all__ = ['ParameterSpec', 'NODE_PARAMETERS', 'PLANT', 'CONTROLLER', 'DISTURBANCE', 'RECORDER',
@@ -99,7 +101,7 @@ PLANT = [
                   'it, and never write it', read_only=True),
     ParameterSpec('dt', defaults.DT, 'time step [s]', read_only=True, range=(1e-5, 0.1)),
     ParameterSpec('speed', 0.0, "airspeed [m/s]; 0: the model's flight.speed; may change at "
-                  'run time (sub-systems switched)', range=(0.0, 500.0)),
+                  'run time (sub-systems switched)', range=(0.0, limits.MAX_SPEED)),
     ParameterSpec('mode', defaults.MODE, ' | '.join(MODES), read_only=True, choices=MODES),
     ParameterSpec('switching', defaults.SWITCHING, 'region switching: '
                   + ' | '.join(SWITCHING_MODES), read_only=True, choices=SWITCHING_MODES),
@@ -113,7 +115,7 @@ PLANT = [
                   read_only=True),
     ParameterSpec('trim_source', 'computed', "trim state: computed at the run's airspeed, or "
                   "the case's stored vector (deck)", read_only=True,
-                  choices=('computed', 'deck')),
+                  choices=TRIM_SOURCES),
     ParameterSpec('duration', 0.0, 'stop after this sim time [s] and exit; 0: run until '
                   'stopped', range=(0.0, 1e7)),
     ParameterSpec('publish_state', False, 'also publish the full state vector',
@@ -181,7 +183,7 @@ DISTURBANCE = [
                   'deterministic) | stream (samples on gust / pilot_command at each /clock)',
                   read_only=True, choices=('schedule', 'stream')),
     ParameterSpec('speed', 0.0, "airspeed [m/s] (turns gust length into time); 0: the "
-                  "plant's (from plant_info)", range=(0.0, 500.0), read_only=True),
+                  "plant's (from plant_info)", range=(0.0, limits.MAX_SPEED), read_only=True),
     ParameterSpec('gust_amplitude', 0.0, 'peak of the 1-cosine gust [m/s] (0: none)',
                   range=(-100.0, 100.0), read_only=True),
     ParameterSpec('gust_length', defaults.GUST_LENGTH, 'gust length [m] (6.35 m = 25 '
@@ -255,8 +257,8 @@ def _markdown_value(value):
 
 
 def markdown_tables():
-    """The README's parameter tables: one per node, a row per parameter, topic names folded
-    into one row.
+    """The parameter tables of ``docs/reference/parameters.md``: one per node, a row per
+    parameter, topic names folded into one row.
     """
     out = []
     for node, specs in NODE_PARAMETERS.items():
@@ -300,12 +302,12 @@ def parse_initial(items, model, node='plant_node', name='initial'):
     for item in items:
         key, sep, value = item.partition('=')
         try:
-            if not sep:
+            if not sep or not math.isfinite(float(value)):
                 raise ValueError
             out[key.strip()] = float(value)
         except ValueError:
-            raise InputError(f"expected 'model', 'rest' or NAME=VALUE items, got {item!r}",
-                             node, name) from None
+            raise InputError(f"expected 'model', 'rest' or NAME=VALUE items (VALUE a finite "
+                             f"number), got {item!r}", node, name) from None
     return out
 
 

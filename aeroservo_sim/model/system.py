@@ -1,0 +1,267 @@
+"""The nonlinear aeroelastic system as data: coordinates, sub-linear systems (regions) on a grid
+of nonlinear parameters, aerodynamics, inputs and outputs (Chen & Sulaeman 2003, sec. II).
+
+These are the dataclasses a model file is read into; :func:`aeroservo_sim.model.schema.
+load_model` builds and validates them (the file format is described there). Every quantity is
+in SI units: m, rad, kg, N, s.
+
+References
+----------
+P. C. Chen and E. Sulaeman, "Nonlinear response of aeroservoelastic systems using discrete
+state-space approach", AIAA Journal 41(9), 2003.
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..inputs.errors import ModelError
+
+__all__ = ['Model', 'Coordinate', 'NonlinearParameter', 'Region', 'Output', 'InputChannel',
+           'Aerodynamics']
+
+
+@dataclass
+class Coordinate:
+    """One generalized coordinate xi_i.
+
+    Attributes
+    ----------
+    name : str
+    unit : str
+        ``m``, ``rad`` or ``-`` (a modal coordinate).
+    description : str
+    """
+
+    name: str
+    unit: str
+    description: str = ''
+
+
+@dataclass
+class InputChannel:
+    """An external generalized force: ``u`` times ``force`` acts on the coordinates.
+
+    Attributes
+    ----------
+    name : str
+    unit : str
+    force : ndarray, shape (n,)
+        The generalized force of a unit input on each coordinate.
+    """
+
+    name: str
+    unit: str
+    force: np.ndarray
+
+
+@dataclass
+class NonlinearParameter:
+    """A nonlinear parameter V = c . xi + c_rate . xi' and the breakpoints along its axis.
+
+    Attributes
+    ----------
+    name : str
+    unit : str
+    coefficients : ndarray, shape (n,)
+        c, on xi.
+    rate_coefficients : ndarray, shape (n,)
+        c_rate, on xi'.
+    breakpoints : ndarray
+        Strictly increasing: cell boundaries (``switch``) or grid nodes (``interpolate``).
+    """
+
+    name: str
+    unit: str
+    coefficients: np.ndarray       # on xi
+    rate_coefficients: np.ndarray  # on xi'
+    breakpoints: np.ndarray
+
+
+@dataclass
+class Region:
+    """One sub-linear system: a cell (or node) of the grid of nonlinear parameters.
+
+    Attributes
+    ----------
+    name : str
+    cell : tuple of int
+        Its index along each nonlinear parameter (``()`` for a linear model).
+    M, B, K : ndarray, shape (n, n)
+        Generalized mass, damping and stiffness.
+    offset_force : ndarray, shape (n,)
+        The affine term on the right-hand side (e.g. +-K_beta delta0 for freeplay).
+    """
+
+    name: str
+    cell: tuple
+    M: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    offset_force: np.ndarray
+
+
+@dataclass
+class Output:
+    """One output y = coefficients . q, where q depends on ``kind``.
+
+    Attributes
+    ----------
+    name : str
+    unit : str
+    kind : {'displacement', 'velocity', 'acceleration', 'load'}
+        q is xi, xi', xi'' or the elastic force K_r xi - offset_r of the current region.
+    coefficients : ndarray, shape (n,)
+    """
+
+    name: str
+    unit: str
+    kind: str
+    coefficients: np.ndarray
+
+
+@dataclass
+class Aerodynamics:
+    """Aerodynamic model after the Roger fit (``rfa`` is None for ``type: none``).
+
+    Attributes
+    ----------
+    kind : {'theodorsen', 'tabulated', 'none'}
+    reference_length : float
+        b [m] of the reduced frequency k = omega b / U.
+    rfa, rfa_gust : RogerFit or None
+        Roger's rational function approximation of Q_hh(ik) and of the gust column Q_hG(ik)
+        (:func:`aeroservo_sim.aero.rfa.roger_fit`); ``rfa_gust`` None without a gust input.
+    table_k, table_Q, table_Qg : ndarray or None
+        The tabulated reduced frequencies and forces the fit was made to.
+    settings : dict
+        ``lag_roots`` and ``k_max`` as used.
+    """
+
+    kind: str
+    reference_length: float
+    rfa: object = None
+    rfa_gust: object = None
+    table_k: np.ndarray = None
+    table_Q: np.ndarray = None
+    table_Qg: np.ndarray = None
+    settings: dict = field(default_factory=dict)
+
+    @property
+    def lag_roots(self):
+        """The Roger lag roots (none without aerodynamics)."""
+        return np.zeros(0) if self.rfa is None else self.rfa.lag_roots
+
+    @property
+    def has_gust(self):
+        """Whether the model has the gust input."""
+        return self.rfa_gust is not None
+
+
+@dataclass
+class Model:
+    """A parsed, validated model. Build with :func:`aeroservo_sim.model.schema.load_model`.
+
+    Attributes
+    ----------
+    source : str
+        The model file (or ``'<model>'``).
+    name, description : str
+    parameters : dict
+        The named numbers of the file's ``parameters`` section.
+    coordinates : list of Coordinate
+    aero : Aerodynamics
+    density : float
+        Air density [kg/m^3].
+    speeds : list of float
+        Airspeeds [m/s] whose sub-systems the run-time database builds in advance.
+    inputs : list of InputChannel
+    nonlinear_parameters : list of NonlinearParameter
+    scheme : {'switch', 'interpolate'}
+    regions : list of Region
+        In the grid's C order (cell or node index flattened).
+    nominal_region : int
+        Index of the linear system without the nonlinearity.
+    outputs : list of Output
+    limits : ndarray, shape (n,)
+        Divergence bound of each coordinate (inf: none).
+    content_hash : str
+        Of the file's content and every array file it reads.
+    raw : dict
+        The parsed file, as read (for :meth:`with_parameters`).
+    speed : float or None
+        The airspeed [m/s] of a run unless one is given.
+    initial : dict
+        The initial condition of a run unless one is given.
+    trim : dict or None
+    gusts : list of dict or None
+    flutter_scan : ndarray or None
+        The default airspeeds [m/s] of a flutter scan.
+    base_dir : str
+        The folder array and table files are read from.
+    reader : callable
+        ``reader(raw, source, base_dir)`` that read this model
+        (:func:`aeroservo_sim.model.schema.model_from_dict`); :meth:`with_parameters` reads
+        the changed file with it.
+    """
+
+    source: str
+    name: str
+    description: str
+    parameters: dict
+    coordinates: list
+    aero: Aerodynamics
+    density: float
+    speeds: list
+    inputs: list
+    nonlinear_parameters: list
+    scheme: str
+    regions: list
+    nominal_region: int
+    outputs: list
+    limits: np.ndarray
+    content_hash: str
+    raw: dict = field(repr=False, default=None)
+    speed: float = None
+    initial: dict = field(default_factory=dict)
+    trim: dict = None
+    gusts: list = None
+    flutter_scan: np.ndarray = None
+    base_dir: str = '.'
+    reader: object = field(repr=False, compare=False, default=None)
+
+    @property
+    def n(self):
+        """Number of generalized coordinates."""
+        return len(self.coordinates)
+
+    @property
+    def coordinate_names(self):
+        return [c.name for c in self.coordinates]
+
+    @property
+    def region_names(self):
+        return [r.name for r in self.regions]
+
+    @property
+    def grid_shape(self):
+        """Cells (switch) or nodes (interpolate) along each nonlinear parameter."""
+        extra = 1 if self.scheme == 'switch' else 0
+        return tuple(p.breakpoints.size + extra for p in self.nonlinear_parameters)
+
+    def with_parameters(self, **values):
+        """The same model with named parameters replaced (for sweeps).
+
+        Raises
+        ------
+        ModelError
+            For a name that is not one of the model's ``parameters``.
+        """
+        for name in values:
+            if name not in self.parameters:
+                raise ModelError(f'unknown parameter {name!r}; the model has '
+                                 f'{sorted(self.parameters)}', self.source, 'parameters')
+        raw = dict(self.raw)
+        params = dict(raw.get('parameters') or {})
+        params.update({k: float(v) for k, v in values.items()})
+        raw['parameters'] = params
+        return self.reader(raw, self.source, base_dir=self.base_dir)
