@@ -6,10 +6,12 @@ model's ``initial`` entry; at rest without one) and the airspeed (the model's ``
 Everything else is here. ``test_defaults`` checks that the shipped parameter file and the
 node parameters agree with these values.
 """
+import os
+
 import numpy as np
 
-__all__ = ['DT', 'SWITCHING', 'BACKEND', 'MODE', 'RUN_DURATION', 'GUST_LENGTH', 'GUST_DELAY',
-           'SETTLE', 'FLUTTER_SPEEDS']
+__all__ = ['default_model', 'DT', 'SWITCHING', 'BACKEND', 'MODE', 'RUN_DURATION',
+           'GUST_LENGTH', 'GUST_DELAY', 'SETTLE', 'FLUTTER_SPEEDS']
 
 #: Time step [s] of the discrete system (the seed's 1 ms).
 DT = 1e-3
@@ -41,3 +43,22 @@ SETTLE = None
 #: (shared by every scan).
 FLUTTER_SPEEDS = np.arange(1.0, 60.0 + 1e-9, 0.25)
 FLUTTER_SPEEDS.flags.writeable = False
+
+
+def default_model():
+    """The shipped Conner model file (``config/models/conner_freeplay.yaml``), found from any
+    working directory: the installed share folder of a ROS 2 install, else the source tree.
+
+    The one default model of every verb (``simulate``, ``flutter``, ``sweep``, ``run``) and of
+    the plant node's empty ``model`` parameter.
+    """
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        share = get_package_share_directory('aeroservo_sim')
+        path = os.path.join(share, 'config', 'models', 'conner_freeplay.yaml')
+        if os.path.exists(path):
+            return path
+    except Exception:  # noqa: BLE001 - no ament index outside a ROS 2 install
+        pass
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    return os.path.join(here, 'config', 'models', 'conner_freeplay.yaml')

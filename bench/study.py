@@ -16,6 +16,22 @@ process) got is measured too: ``cpu_share`` is that time over wall time x proces
 cores), which tells a slow run on a machine busy with other work from a slow program. The
 rows of the study and of the sweep are compared: the same case gives the same regime and RMS
 bit for bit. ``python bench/study.py [--cases N] [--json]``; ``--cases 1000`` for a quick run.
+
+``--shipped`` measures instead (issue 26 item 6) the two shipped studies against the kernel they
+run on, all in one run:
+
+* the kernel baseline on one core, in this process: ``kernels.run`` alone on the README case
+  of ``bench/core.py`` (the Conner airfoil at 17.447 m/s, 30 s, a 20 deg one-cycle flap
+  oscillation; median of ``KERNEL_SAMPLES`` runs) and on ``KERNEL_CASES`` cases of the
+  freeplay clearance study (input histories built outside the timing);
+* ``config/studies/freeplay_clearance.yaml`` (1200 deterministic cases of 10 s) and
+  ``config/studies/turbulence_monte_carlo.yaml`` (300 turbulence records of 10 s) on a
+  LocalCluster of 2 workers, warm: cases/s, steps/s (the steps the rows report), CPU share
+  and steps per second of worker CPU.
+
+``--before DIR`` runs the same measurements on the package in DIR too (e.g. a ``git worktree``
+of the last commit), each tree in its own process, alternating round by round.
+``python bench/study.py --shipped --before /tmp/study_before --rounds 2 --json``.
 """
 import argparse
 import json
@@ -26,12 +42,18 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if ROOT not in sys.path:
-    sys.path.insert(0, ROOT)
+# (--before: the package measured may come from another tree; the study files stay this one's)
+SOURCE = os.environ.get('AEROSERVO_BENCH_SOURCE') or ROOT
+if SOURCE not in sys.path:
+    sys.path.insert(0, SOURCE)
 
 import numpy as np  # noqa: E402
 
 MODEL = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')
+SHIPPED = {'deterministic': os.path.join(ROOT, 'config', 'studies', 'freeplay_clearance.yaml'),
+           'turbulence': os.path.join(ROOT, 'config', 'studies', 'turbulence_monte_carlo.yaml')}
+KERNEL_SAMPLES = 15
+KERNEL_CASES = 60
 
 
 def study_data(n_delta, n_speed, duration=10.0):
@@ -125,6 +147,136 @@ def compare(table, rows):
     return same
 
 
+def kernel_baseline(spec):
+    """Steps per second of ``kernels.run`` alone on one core (see the module docstring)."""
+    from aeroservo_sim.engine import kernels
+    from aeroservo_sim.engine.simulate import input_rows, one_cycle_flap
+    from aeroservo_sim.model.database import RuntimeDatabase
+    from aeroservo_sim.study import runner
+    from aeroservo_sim.study.cases import iter_cases
+    model = spec.model
+    db = RuntimeDatabase(model, 1e-3, speeds=[17.447])
+    sub = db.get(17.447)
+    n = 30000
+    U = input_rows(model, [one_cycle_flap(model, np.radians(20.0), 3.0)], sub, n, 1e-3)
+    x0 = np.zeros(sub.n_states)
+    kernels.run(sub, x0, U[:10], 'event', model.limits)                # load numba's cache
+    walls, cpus = [], []
+    for _ in range(KERNEL_SAMPLES):
+        c0, t0 = time.process_time(), time.perf_counter()
+        kernels.run(sub, x0, U, 'event', model.limits)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    ctx = runner.StudyContext(spec.model, spec.duration, spec.dt, spec.switching,
+                              spec.settle_time, list(spec.outputs), spec.seed)
+    cases = list(iter_cases(spec))
+    cases = cases[::max(1, len(cases) // KERNEL_CASES)][:KERNEL_CASES]
+    nsteps = int(round(spec.duration / spec.dt))
+    runs = []
+    for case in cases:
+        prep = runner._prepare(ctx, case)
+        Uc = input_rows(prep.model, prep.disturbances, prep.sub, nsteps, spec.dt)
+        runs.append((prep.sub, prep.x0, Uc, prep.model))
+    steps = 0
+    c0, t0 = time.process_time(), time.perf_counter()
+    for sub_c, x0_c, Uc, m in runs:
+        steps += kernels.run(sub_c, x0_c, Uc, spec.switching, m.limits, m.n)[3]
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return {'core_case_steps_per_s': n / float(np.median(walls)),
+            'core_case_steps_per_cpu_s': n / float(np.median(cpus)),
+            'study_cases_steps_per_s': steps / wall, 'study_cases_steps_per_cpu_s': steps / cpu,
+            'study_cases': len(runs), 'study_cases_cpu_share': cpu / wall}
+
+
+def run_shipped(workers=2):
+    """The kernel baseline, then both shipped studies on ``workers`` processes."""
+    from aeroservo_sim.study.spec import load_study
+    specs = {k: load_study(v) for k, v in SHIPPED.items()}
+    out = {'source': SOURCE, 'loadavg_before': os.getloadavg(),
+           'kernel': kernel_baseline(specs['deterministic'])}
+    folder = tempfile.mkdtemp(prefix='aeroservo_bench_shipped_')
+    try:
+        for name, spec in specs.items():
+            res, table = run_study(spec, workers, folder, f'_{name}')
+            steps = sum(table.column('steps').to_pylist())
+            res.update({'cases': spec.n_cases, 'steps': steps,
+                        'steps_per_s': steps / res['compute_s'],
+                        'steps_per_worker_cpu_s': steps / res['worker_cpu_s']})
+            out[name] = res
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    out['loadavg_after'] = os.getloadavg()
+    kernel = out['kernel']['core_case_steps_per_s']
+    det, turb = out['deterministic'], out['turbulence']
+    out.update({'deterministic_vs_kernel_x_workers': det['steps_per_s'] / (kernel * workers),
+                'turbulence_vs_deterministic_cases': turb['cases_per_s'] / det['cases_per_s']})
+    return out
+
+
+def _shipped_in(source, workers):
+    """:func:`run_shipped` in a new process on the package of ``source`` (None: this one)."""
+    import subprocess
+    env = dict(os.environ)
+    env.pop('PYTHONPATH', None)
+    if source:
+        env['AEROSERVO_BENCH_SOURCE'] = os.path.abspath(source)
+    cmd = [sys.executable, os.path.abspath(__file__), '--shipped', '--json',
+           '--workers', str(workers)]
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def shipped_main(args):
+    """``--shipped``: one measurement here, or (``--before``) rounds alternating two trees."""
+    if not args.before:
+        rounds = [run_shipped(args.workers) for _ in range(args.rounds)]
+        out = rounds[0] if len(rounds) == 1 else {'rounds': rounds}
+    else:
+        pairs = []
+        for _ in range(args.rounds):             # alternating: the machine's load wanders
+            pairs.append({'before': _shipped_in(args.before, args.workers),
+                          'after': _shipped_in(None, args.workers)})
+        out = {'rounds': pairs}
+        for tree in ('before', 'after'):
+            rs = [p[tree] for p in pairs]
+            out[tree] = {
+                'kernel_core_case_steps_per_s': _median(rs, 'kernel', 'core_case_steps_per_s'),
+                'kernel_study_cases_steps_per_s': _median(rs, 'kernel',
+                                                          'study_cases_steps_per_s'),
+                'deterministic_cases_per_s': _median(rs, 'deterministic', 'cases_per_s'),
+                'deterministic_steps_per_s': _median(rs, 'deterministic', 'steps_per_s'),
+                'deterministic_steps_per_worker_cpu_s': _median(
+                    rs, 'deterministic', 'steps_per_worker_cpu_s'),
+                'deterministic_cpu_share': _median(rs, 'deterministic', 'cpu_share'),
+                'turbulence_cases_per_s': _median(rs, 'turbulence', 'cases_per_s'),
+                'turbulence_cases_per_worker_cpu_s': _median(rs, 'turbulence',
+                                                             'cases_per_cpu_s'),
+                'turbulence_cpu_share': _median(rs, 'turbulence', 'cpu_share'),
+                'deterministic_vs_kernel_x_workers': float(np.median(
+                    [r['deterministic_vs_kernel_x_workers'] for r in rs])),
+                'turbulence_vs_deterministic_cases': float(np.median(
+                    [r['turbulence_vs_deterministic_cases'] for r in rs]))}
+    out['workers'] = args.workers
+    out['cpus'] = os.cpu_count()
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    runs = [('this', r) for r in out.get('rounds', [out])] if not args.before else \
+        [(tree, pair[tree]) for pair in out['rounds'] for tree in ('before', 'after')]
+    for tree, r in runs:
+        det, turb = r['deterministic'], r['turbulence']
+        print(f"{tree:6s}: kernel {r['kernel']['core_case_steps_per_s']:.3g} steps/s on one "
+              f"core; freeplay clearance {det['steps_per_s']:.3g} steps/s "
+              f"({det['cases_per_s']:.1f} cases/s, CPU share {det['cpu_share']:.2f}) on "
+              f"{args.workers} workers; turbulence Monte Carlo {turb['cases_per_s']:.1f} "
+              f"cases/s (CPU share {turb['cpu_share']:.2f})")
+    return 0
+
+
+def _median(rounds, group, key):
+    return float(np.median([r[group][key] for r in rounds]))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     p.add_argument('--cases', type=int, default=10000,
@@ -132,7 +284,15 @@ def main(argv=None):
     p.add_argument('--rounds', type=int, default=1,
                    help='interleaved rounds of the three measurements (medians; 1)')
     p.add_argument('--json', action='store_true')
+    p.add_argument('--shipped', action='store_true',
+                   help='the two shipped studies against the kernel (see the docstring)')
+    p.add_argument('--before', metavar='DIR',
+                   help='with --shipped: also measure the package in DIR, alternating')
+    p.add_argument('--workers', type=int, default=2,
+                   help='with --shipped: LocalCluster processes (2)')
     args = p.parse_args(argv)
+    if args.shipped:
+        return shipped_main(args)
     from aeroservo_sim.study.spec import study_from_dict
     n = max(2, int(round(np.sqrt(args.cases))))
     spec = study_from_dict(study_data(n, n), os.path.join(ROOT, 'bench', 'study.yaml'))

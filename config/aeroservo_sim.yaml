@@ -18,6 +18,7 @@
     trim: ""                       # a trim case of the model (e.g. -1g); "": none
     trim_source: computed          # computed | deck (the case's stored vector)
     duration: 0.0                  # s of sim time, 0: until stopped
+    schedule: ''                   # run-time changes: '5:speed=20 3:pause 2:4:speed=10:20' or a file
     publish_state: false
     named_topics: false            # also sensor_msgs/JointState (names, stamps) on *_named topics
     lifecycle: false               # true: a managed node (configure, activate, ...)

@@ -48,8 +48,9 @@ def test_bad_controller(capsys, tmp_path, monkeypatch, name, needle):
     path = os.path.join(BAD, name)
     code, err = run_cli(capsys, 'simulate', '--model', CONNER, '--speed', '10',
                         '--duration', '0.01', '--controller', path)
-    assert code == 2
-    assert name in err and needle in err, err
+    # a file that loads but whose law fails when it runs is the law's failure: exit 1
+    assert code == (1 if 'failed at step' in needle else 2)
+    assert name in err and needle.replace(name, path) in err, err
     assert 'Traceback' not in err
 
 
@@ -138,7 +139,7 @@ def test_bad_option(capsys, monkeypatch, args, needle):
         code, err = run_cli(capsys, *_option_args(args))
     except SystemExit as exc:                # argparse: one line, exit status 2
         code, err = exc.code, capsys.readouterr().err
-    assert code == 2, err
+    assert code == (1 if 'failed at step' in needle else 2), err
     assert needle in err, err
     assert 'Traceback' not in err and len(err.strip().splitlines()) == 1, err
 
@@ -212,10 +213,11 @@ _IDS = ([c[0] for s in ('models', 'controllers', 'parameters', 'generated') for 
 @pytest.mark.parametrize('case', _IDS)
 def test_every_case_ends_in_one_line_within_seconds_and_bounded_memory(guarded, case):
     r = guarded[case]
-    assert r['code'] == 2, r
+    assert r['code'] == (1 if 'failed at step' in r['needle'] else 2), r
     lines = r['err'].strip().splitlines()
     assert len(lines) == 1 and 'Traceback' not in r['err'], r['err']
-    assert r['needle'] in lines[0], lines[0]
+    assert r['needle'].replace(os.path.basename(r['file'] or '?'), r['file'] or '?') in lines[0] \
+        or r['needle'] in lines[0], lines[0]
     if r['file'] is not None:
         assert r['file'] in lines[0]
     assert 'out of memory' not in lines[0]

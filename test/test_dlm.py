@@ -67,6 +67,27 @@ def test_symmetric_half_model_equals_the_full_span():
                                    rtol=1e-9, atol=1e-12)
 
 
+def test_row_engine_matches_panelaero():
+    # the half model's rows with cached geometry (aic's default) against panelaero's
+    # calc_Qjjs on the full span; a swept wing with a dihedral strut below it exercises the
+    # planar, near and far nonplanar branches of the kernel
+    wing = SimpleNamespace(label='W', root=np.zeros(3), root_chord=2.0,
+                           tip=np.array([1.5, 4.0, 0.3]), tip_chord=1.0,
+                           span_fractions=np.linspace(0, 1, 7),
+                           chord_fractions=np.linspace(0, 1, 4))
+    strut = SimpleNamespace(label='S', root=np.array([0.5, 0.0, -1.0]), root_chord=0.5,
+                            tip=np.array([0.8, 2.0, -0.05]), tip_chord=0.5,
+                            span_fractions=np.linspace(0, 1, 5), chord_fractions=[0, 0.5, 1])
+    boxes = boxes_from_macroelements([wing, strut])
+    k = [0.0, 0.05, 0.4, 2.0]
+    rows = aic(boxes, 0.53, k, 1.0)
+    ref = aic(boxes, 0.53, k, 1.0, engine='panelaero')
+    for i in range(len(k)):
+        np.testing.assert_allclose(rows[i], ref[i], rtol=0, atol=1e-11 * np.abs(ref[i]).max())
+    with pytest.raises(ValueError, match='engine'):
+        aic(boxes, 0.53, k, 1.0, engine='fast')
+
+
 def _conner_tables(n_chord_points, k):
     """DLM forces of the Conner section from the case1 deck geometry (CAERO7 of 13 strips up
     to 100 m span, pressures kept on the 0.1 m root strip only, as its CPFACT cards do), with

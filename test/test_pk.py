@@ -93,15 +93,26 @@ def test_sbw_pk_on_the_table(sbw, region, speed, frequency):
     assert cubic.flutter_speed == pytest.approx(res.flutter_speed, rel=0.01)
 
 
-def test_sbw_wing_buckled_fit_and_table_disagree(sbw):
-    # What `flutter` flags: the fit's flutter is far from the table's where the deck's k list
-    # leaves its gap (0.02 < k < 0.5); nominal agrees within 2 %.
+def test_a_fit_that_misses_the_gap_is_flagged_by_pk(sbw):
+    # What `flutter` flags: the importer's fit before issue 22 (8 geometric lags from 0.05 to
+    # 2.5, the deck's k list only) put the wing-buckled flutter at 105 m/s, 0.53 Hz; the p-k
+    # on the same table says 234 m/s. Refit the shipped table the old way and compare.
+    import dataclasses
+    from aeroservo_sim.aero.rfa import roger_fit
+    deck = np.isin(sbw.aero.table_k, [0, 0.02, 0.5, 1, 1.5, 2, 2.5, 3, 3.5, 4, 4.5, 5])
+    k, Q = sbw.aero.table_k[deck], sbw.aero.table_Q[deck]
+    old = roger_fit(k, Q, np.geomspace(0.05, 2.5, 8))
+    model = dataclasses.replace(sbw, aero=dataclasses.replace(sbw.aero, rfa=old, rfa_gust=None,
+                                                              table_k=k, table_Q=Q))
     speeds = np.arange(50.0, 300.0, 5.0)
-    for region, agree in (('nominal', True), ('wing_buckled', False)):
-        fit = flutter_analysis(sbw, speeds, regions=[sbw.region_names.index(region)])[0]
-        pk = pk_flutter(sbw, region, speeds)
-        close = abs(fit.oscillatory_speed - pk.flutter_speed) <= 0.02 * pk.flutter_speed
-        assert close == agree, (region, fit.oscillatory_speed, pk.flutter_speed)
+    fit = flutter_analysis(model, speeds, regions=[2])[0]
+    pk = pk_flutter(model, 'wing_buckled', speeds)
+    assert fit.oscillatory_speed == pytest.approx(105.2, rel=0.03)
+    assert pk.flutter_speed == pytest.approx(234.3, rel=0.01)
+    # the shipped fit agrees with its p-k within 1 %
+    fit = flutter_analysis(sbw, speeds, regions=[2])[0]
+    pk = pk_flutter(sbw, 'wing_buckled', speeds)
+    assert fit.oscillatory_speed == pytest.approx(pk.flutter_speed, rel=0.01)
 
 
 def test_bad_input_is_named(conner):

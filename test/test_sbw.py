@@ -73,9 +73,13 @@ def test_natural_frequencies_table_1(sbw):
 
 
 def test_flutter_table_1(sbw):
-    # Measured: nominal flutter 254.1 m/s, 3.94 Hz (seed 251 m/s, 3.92 Hz: +1.2 %, +0.5 %);
-    # strut buckled 175.7 m/s, 3.73 Hz (seed 170 m/s, 3.75 Hz: +3.4 %, -0.6 %); wing
-    # buckled 105 m/s, 0.53 Hz (seed "very low").
+    # The deck's Roger fit (8 lags, ZAERO's roots) with A1, A2 of Q_hh freed, on the deck's k
+    # list with its gap filled; verified on 41 k within 0.5 % (test_fit_report_on_the_dense_
+    # grid). Measured: nominal 255.85 m/s, 3.930 Hz (seed 251 m/s, 3.92 Hz: +1.9 %, +0.3 %);
+    # strut buckled 171.10 m/s, 3.729 Hz (seed 170 m/s, 3.75 Hz: +0.6 %, -0.6 %); wing buckled
+    # 236.14 m/s, 2.687 Hz, where the seed says "very low" (the shipped model before issue 22
+    # said 105 m/s, 0.53 Hz: an artifact of the unverified fit in the deck's gap 0.02 < k <
+    # 0.5). The seed's own fit had the same sparse list (and ZONA6, 20 modes).
     u, f, kind = flutter_point(sbw, 0, SPEEDS)
     assert kind == 'flutter'                 # no static divergence first (the free plunge's
     assert u == pytest.approx(251.0, rel=0.05) and f == pytest.approx(3.92, rel=0.05)
@@ -85,7 +89,18 @@ def test_flutter_table_1(sbw):
     assert u == pytest.approx(170.0, rel=0.05) and f == pytest.approx(3.75, rel=0.05)
     assert u < 198.12       # the cruise speed lies beyond the strut-buckled flutter speed
     u, f, _ = flutter_point(sbw, 2, SPEEDS)
-    assert u < 0.5 * 251.0                             # "very low"
+    assert u == pytest.approx(236.1, rel=0.01) and f == pytest.approx(2.69, rel=0.01)
+
+
+def test_table_1_fit_and_pk_without_fit_agree(sbw):
+    # p-k on the tabulated forces (no rational fit) beside the state space with the fit:
+    # measured 255.03 / 3.930, 170.88 / 3.727, 235.29 / 2.688 (within 0.4 %)
+    from aeroservo_sim.analysis.pk import pk_flutter
+    for region in (0, 1, 2):
+        u, f, _ = flutter_point(sbw, region, SPEEDS)
+        pk = pk_flutter(sbw, region, np.linspace(SPEEDS[0], SPEEDS[-1], 100))
+        assert pk.flutter_speed == pytest.approx(u, rel=0.01)
+        assert pk.flutter_frequency == pytest.approx(f, rel=0.01)
 
 
 def test_roger_fit_report_is_bounded(sbw):
@@ -126,12 +141,18 @@ def test_shipped_model_matches_a_fresh_import(tmp_path):
     from aeroservo_sim.importers.build import import_zaero
     deck = os.path.join(ROOT, 'test', 'data', 'zaero_nlfltr', 'case2_strut_braced_wing',
                         'strutwing.inp')
-    fresh = import_zaero(deck, bending_only=['STRUT']).arrays
+    result = import_zaero(deck, bending_only=['STRUT'], free_terms=True)
+    fresh = result.arrays
     with np.load(os.path.join(ROOT, 'config', 'models', 'sbw', 'arrays.npz')) as z:
         assert sorted(z.files) == sorted(fresh)
         for key in z.files:
             np.testing.assert_allclose(z[key], fresh[key], rtol=1e-10, atol=1e-12,
                                        err_msg=key)
+    # and the fit it asks for (the deck's Roger fit, A1 and A2 of Q_hh freed)
+    import yaml
+    with open(SBW) as f:
+        shipped = yaml.safe_load(f)['aerodynamics']['rfa']
+    assert shipped == result.model['aerodynamics']['rfa']
 
 
 def _copy_model(tmp_path):

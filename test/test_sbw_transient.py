@@ -92,14 +92,14 @@ def test_fig14_minus_1g_switches_at_2_2_s_and_grows(sbw, db):
     r = trimmed_simulation(sbw, U, '-1g', 10.0, disturbances=[_gust(sbw)], database=db)
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.y))
     t_sw = _first_switch(r)
-    # measured 2.236 s (seed: 2.2 s)
+    # measured 2.113 s (seed: 2.2 s); 2.236 s with the unverified fit before issue 22
     assert t_sw == pytest.approx(2.2, abs=0.2)
     assert sbw.region_names[r.region[np.searchsorted(r.t, t_sw)]] == 'strut_buckled'
     assert sbw.region_names[r.region[-1]] == 'strut_buckled'
-    # the strut-buckled system is unstable at 198 m/s (flutter at 175.7 m/s): growth rate
-    # 0.131 1/s at 3.71 Hz, so the oscillation grows (x 2.8 by t = 10 s); the divergence
-    # bounds are not reached within 10 s (status 'ok'), see the README
-    assert growth_rate(eigenvalues(sbw, U, 1)) == pytest.approx(0.131, rel=0.05)
+    # the strut-buckled system is unstable at 198 m/s (flutter at 171.1 m/s): growth rate
+    # 0.167 1/s at 3.71 Hz, so the oscillation grows (x 3.8 by t = 10 s); the divergence
+    # bounds are not reached within 10 s (status 'ok'), see docs/theory/sbw.md
+    assert growth_rate(eigenvalues(sbw, U, 1)) == pytest.approx(0.167, rel=0.05)
     wing = r.v[:, 0]
     early = np.ptp(wing[(r.t > 4.0) & (r.t < 5.0)])
     late = np.ptp(wing[(r.t > 9.0) & (r.t < 10.0)])
@@ -108,10 +108,10 @@ def test_fig14_minus_1g_switches_at_2_2_s_and_grows(sbw, db):
 
 @pytest.mark.parametrize('scale', [0.8, 1.2])
 def test_switch_time_sensitivity_to_the_gust_amplitude(sbw, db, scale):
-    # measured 2.239 s (-20 %) and 2.234 s (+20 %): the crossing comes in the rebound at the
-    # end of the gust, whose timing the gust length sets, not its amplitude
+    # measured 2.117 s (-20 %) and 2.111 s (+20 %) beside 2.113 s: the crossing comes in the
+    # rebound at the end of the gust, whose timing the gust length sets, not its amplitude
     r = trimmed_simulation(sbw, U, '-1g', 3.0, disturbances=[_gust(sbw, scale)], database=db)
-    assert _first_switch(r) == pytest.approx(2.236, abs=0.01)
+    assert _first_switch(r) == pytest.approx(2.113, abs=0.01)
 
 
 def test_simulate_cli_trim_and_named_gust(capsys):
@@ -119,7 +119,7 @@ def test_simulate_cli_trim_and_named_gust(capsys):
                  '--trim=-1g', '--gust', 'dgust33', '--json'])
     import json
     out = json.loads(capsys.readouterr().out)
-    assert code == 0 and out['first_switch_time'] == pytest.approx(2.236, abs=0.01)
+    assert code == 0 and out['first_switch_time'] == pytest.approx(2.113, abs=0.01)
     assert out['final_region'] == 'strut_buckled' and out['final_region_growth_rate'] > 0
     assert main(['simulate', '--model', SBW, '--speed', '198.12', '--duration', '1',
                  '--trim', '3g']) == 2

@@ -359,6 +359,31 @@ def test_second_run_computes_nothing(local_run, tmp_path):
     assert (again.reused, again.computed, again.missing) == (N_MIXED, 0, 0)
 
 
+@pytest.mark.cluster
+@needs_dask
+def test_local_workers_keep_freed_memory():
+    # Dask spawns workers with MALLOC_TRIM_THRESHOLD_=65536, which fixes glibc's mmap
+    # threshold at 128 KiB: every array of a case then faults in afresh (1.5x the CPU time
+    # per case). The LocalCluster's workers get both thresholds raised, Dask's other
+    # variables kept, and the client's own Dask configuration is left as it was.
+    import dask
+    import distributed  # noqa: F401 - (registers its configuration defaults)
+    from aeroservo_sim.study import engine
+    before = dask.config.get('distributed.nanny.pre-spawn-environ')
+    client, cluster = engine.make_client(workers=1)
+    try:
+        got = client.run(lambda: {k: os.environ.get(k) for k in (
+            'MALLOC_MMAP_THRESHOLD_', 'MALLOC_TRIM_THRESHOLD_', 'OMP_NUM_THREADS')})
+    finally:
+        client.close()
+        cluster.close()
+    (env,) = got.values()
+    assert env == {'MALLOC_MMAP_THRESHOLD_': str(engine.MALLOC_MMAP_THRESHOLD),
+                   'MALLOC_TRIM_THRESHOLD_': str(engine.MALLOC_TRIM_THRESHOLD),
+                   'OMP_NUM_THREADS': '1'}
+    assert dask.config.get('distributed.nanny.pre-spawn-environ') == before
+
+
 @pytest.fixture(scope='module')
 def dask_cluster(tmp_path_factory):
     """``dask scheduler`` and two ``dask worker`` processes (no nanny: a killed worker stays

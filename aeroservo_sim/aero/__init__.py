@@ -13,5 +13,8 @@ gaf
     Q_hh(ik) and the gust column Q_hG(ik) from AICs and mode shapes.
 rfa
     Roger's rational function approximation of tabulated forces.
+verification
+    A fit checked against forces it was not fitted to (a dense grid of k), and the fitting
+    frequencies a tabulated list needs in its gaps.
 """
-__all__ = ['theodorsen', 'dlm', 'splines', 'gaf', 'rfa']
+__all__ = ['theodorsen', 'dlm', 'splines', 'gaf', 'rfa', 'verification']

@@ -9,6 +9,10 @@ Dominant frequency
     The peak of the Hann-windowed, zero-padded spectrum of the reference signal (the first
     nonlinear parameter, else the first coordinate) over the settled part, refined by a
     parabola through the three highest bins.
+Commands
+    Per command channel (:func:`command_summary`): the RMS about zero over the settled part
+    (the control effort: an offset is effort too), the peak ``|u|`` and the time at the
+    saturation limit over the whole run.
 Classification (the five motions of Conner et al. 1997, and rest), in this order:
     ``rest``       nothing ever moved: every signal is exactly zero throughout (a run started
                    at rest without a disturbance); not a decay, which needs a motion to decay;
@@ -35,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ['ResponseSummary', 'summarize', 'settled_slice', 'dominant_frequency', 'classify',
-           'REGIMES', 'summary_from_arrays', 'region_report']
+           'REGIMES', 'summary_from_arrays', 'region_report', 'command_summary']
 
 REGIMES = ('rest', 'decay', 'periodic_lco', 'chaotic', 'harmonic_lco', 'divergent')
 HARMONIC_FRACTION = 0.99
@@ -221,3 +225,49 @@ def region_report(model, t, region, speed):
             'final_region': model.region_names[final],
             'final_region_growth_rate': rates[final],
             'unstable_regions': sorted(r for r, g in rates.items() if g > 0)}
+
+
+def command_summary(t, commands, names, settle_time=None, limit=None, units=None):
+    """RMS, peak and time at the limit of each command channel.
+
+    Parameters
+    ----------
+    t : ndarray (N,)
+    commands : ndarray (N, m)
+        The controller's command of each step (NaN: a step without a recorded command).
+    names : list of str
+        The channels (the model's inputs).
+    settle_time : float, optional
+        Start of the part the RMS is taken over (default: the second half, as the RMS of the
+        coordinates).
+    limit : float, optional
+        The command's saturation limit ``|u| <= limit`` (a controller's ``command_limit``);
+        None: no limit known, ``time_at_limit`` is None.
+    units : dict, optional
+        ``{name: unit}``.
+
+    Returns
+    -------
+    dict
+        ``{name: {'rms', 'peak', 'time_at_limit', 'limit', 'unit', 'samples'}}``: RMS about
+        zero of the settled part, ``max |u|`` and the time [s] with ``|u|`` at the limit
+        (within 1e-9 relative) over the whole run, ``samples`` the steps with a command.
+    """
+    t = np.asarray(t, float)
+    u = np.asarray(commands, float).reshape(len(t), -1)
+    sl = settled_slice(t, settle_time) if len(t) else slice(0, 0)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    units = units or {}
+    out = {}
+    for i, name in enumerate(names):
+        col = u[:, i]
+        have = np.isfinite(col)
+        tail = col[sl][np.isfinite(col[sl])]
+        at = None
+        if limit is not None:
+            at = float(np.count_nonzero(np.abs(col[have]) >= limit * (1 - 1e-9)) * dt)
+        out[name] = {'rms': float(np.sqrt(np.mean(tail ** 2))) if tail.size else None,
+                     'peak': float(np.max(np.abs(col[have]))) if have.any() else None,
+                     'time_at_limit': at, 'limit': limit, 'unit': units.get(name, ''),
+                     'samples': int(have.sum())}
+    return out

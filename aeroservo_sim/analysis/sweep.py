@@ -21,8 +21,9 @@ def _one_case(args):
     db = RuntimeDatabase(model, dt, speeds=[speed])
     ctrl = None
     if controller is not None:
-        from ..engine.controllers import load_controller
-        ctrl = load_controller(controller, len(model.outputs), len(model.inputs), dt)
+        from ..engine.controllers import Channels, load_controller
+        ctrl = load_controller(controller, len(model.outputs), len(model.inputs), dt,
+                               Channels.from_model(model))
     result = simulate(model, speed, duration, dt, initial=initial, switching=switching,
                       disturbances=dist, database=db, controller=ctrl)
     row = summarize(result).as_dict()

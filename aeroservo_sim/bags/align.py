@@ -28,9 +28,11 @@ def bag_series(bag):
         ``t`` (N,) [s], ``names`` (coordinates), ``units`` {name: unit}, ``signals`` (N, m),
         ``ref`` (N,) and ``ref_name``, ``region`` (N,) or None, ``region_names``,
         ``rates`` {name: (N,)} (from the recorded state if any, else numerical derivatives),
-        ``dt``, ``time_axis`` ('stamps' or 'samples'). The signals are the sensors named like
-        the model's coordinates (displacements), or every sensor where none is (loads and
-        accelerations, as the strut-braced wing's).
+        ``dt``, ``time_axis`` ('stamps' or 'samples'), ``commands`` (the controller's
+        commands per sample: ``names``, ``units``, ``values``) and ``speeds`` (``[(t,
+        speed)]``: the airspeed at the start and after each change). The signals are the
+        sensors named like the model's coordinates (displacements), or every sensor where
+        none is (loads and accelerations, as the strut-braced wing's).
 
     Raises
     ------
@@ -109,7 +111,59 @@ def bag_series(bag):
     for i, n in enumerate(names):
         if n not in rates:
             rates[n] = np.gradient(signals[:, i], t)
+    commands = _commands(bag, sensors, sensors_idx)
+    speeds = _speed_history(bag, sensors, time_axis, dt)
     return {'t': t, 'names': names, 'units': units, 'signals': signals, 'ref': ref,
             'ref_name': ref_name, 'region': region,
             'region_names': list(info.get('regions', [])), 'rates': rates, 'dt': dt,
-            'time_axis': time_axis}
+            'time_axis': time_axis, 'commands': commands, 'speeds': speeds}
+
+
+def _commands(bag, sensors, index):
+    """The controller's commands aligned to the sensor samples ``index``: ``{'names',
+    'units', 'values' (N, m)}``, NaN where a step has no recorded command.
+
+    A command echoes the step tag of the sensors it answers, so it is matched to its step by
+    tag (lockstep and realtime; the first of repeated answers); untagged commands (freerun,
+    another controller) by their order.
+    """
+    inputs = (bag.plant_info or {}).get('inputs', [])
+    names = [i['name'] for i in inputs]
+    units = {i['name']: i.get('unit', '') for i in inputs}
+    values = np.full((len(index), len(names)), np.nan)
+    cmd = bag.topics.get('actuator_command')
+    if cmd is None or not len(cmd) or cmd.values.ndim != 2 \
+            or cmd.values.shape[1] != len(names):
+        return {'names': names, 'units': units, 'values': values}
+    steps = sensors.tags[index] if sensors.tags is not None else None
+    if steps is not None and cmd.tags is not None and np.all(steps >= 0) \
+            and np.any(cmd.tags >= 0):
+        tagged = np.nonzero(cmd.tags >= 0)[0]
+        _, ia, ib = np.intersect1d(steps, cmd.tags[tagged], return_indices=True)
+        values[ia] = cmd.values[tagged[ib]]
+    else:
+        m = min(len(index), len(cmd))
+        values[:m] = cmd.values[:m]
+    return {'names': names, 'units': units, 'values': values}
+
+
+def _speed_history(bag, sensors, time_axis, dt):
+    """``[(t, speed)]``: the airspeed at the start and after each change, from the plant's
+    latched description (published again when the airspeed changes), on the series' time
+    axis (in realtime the sample whose stamp follows the change).
+    """
+    td = bag.topics.get('plant_info')
+    run_id = (bag.plant_info or {}).get('run_id')
+    out = []
+    if td is not None:
+        for stamp, v in zip(td.stamps, td.values):
+            if not isinstance(v, dict) or v.get('speed') is None or \
+                    (run_id and v.get('run_id') not in (run_id, None)):
+                continue
+            if time_axis == 'stamps':
+                when = float(stamp) * 1e-9
+            else:
+                when = float(np.searchsorted(sensors.stamps, stamp)) * dt
+            if not out or float(v['speed']) != out[-1][1]:
+                out.append((max(when, 0.0) if out else 0.0, float(v['speed'])))
+    return out

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..runtime.cdr import decode_array
+from ..runtime.cdr import STEP_TAG, decode_array
 from ..inputs.errors import InputError
 from ..vocabulary import CUSTOM_PREFIX
 
@@ -59,6 +59,9 @@ class TopicData:
         Channel names of an array topic (``[]`` if unknown).
     duplicates : int
         Exact duplicates dropped.
+    tags : ndarray (N,) of int64 or None
+        The step tag of each message of an array topic (the step whose sensors it carries,
+        or, on ``actuator_command``, answers; -1: untagged); None for other types.
     """
 
     topic: str
@@ -68,6 +71,7 @@ class TopicData:
     values: object
     channels: list = field(default_factory=list)
     duplicates: int = 0
+    tags: np.ndarray = None
 
     def __len__(self):
         return len(self.stamps)
@@ -116,6 +120,25 @@ class BagData:
 
     def __contains__(self, name):
         return name.lstrip('/') in self.topics
+
+    @property
+    def controller(self):
+        """The run's controller as ``aeroservo-sim run`` recorded it (spec, type, options,
+        file, sha256, command_limit, rate_limit), or None.
+        """
+        value = self.run_parameters.get('controller')
+        if value is None:
+            value = _json_or_text(self.custom_data.get(CUSTOM_PREFIX + 'controller', ''))
+        return value if isinstance(value, dict) else None
+
+    @property
+    def disturbance_schedule(self):
+        """The disturbances ``aeroservo-sim run`` scheduled (a list; [] if not recorded)."""
+        value = self.run_parameters.get('disturbance_schedule')
+        if value is None:
+            value = _json_or_text(self.custom_data.get(CUSTOM_PREFIX + 'disturbance_schedule',
+                                                       ''))
+        return value if isinstance(value, list) else []
 
     @property
     def model_hash(self):
@@ -209,6 +232,24 @@ def _decode(topic, msgtype, raw, typestore):
     return [typestore.deserialize_cdr(r, msgtype) for r in raw], []
 
 
+def _tags(raw):
+    """The step tag of each serialized Float64MultiArray (-1: untagged), as
+    :func:`aeroservo_sim.runtime.cdr.decode_array` reads it, by a byte search (the label
+    ``step=<k>`` of the second layout dimension; about 0.5 us a message).
+    """
+    out = np.full(len(raw), -1, dtype=np.int64)
+    key = STEP_TAG.encode()
+    for i, r in enumerate(raw):
+        at = r.find(key, 8)
+        if at < 0:
+            continue
+        end = r.find(b'\0', at)
+        digits = r[at + len(key):end]
+        if digits.isdigit():
+            out[i] = int(digits)
+    return out
+
+
 def read_bag(path):
     """Read a bag folder written by ``recorder_node`` (or any rosbag2 of these types).
 
@@ -298,7 +339,8 @@ def read_bag(path):
             raise bag_error(path, f'cannot decode the messages on {topic} '
                                    f'({type(exc).__name__}: {exc})') from None
         topics[key_of(topic)] = TopicData(topic, types[topic], st * 1e-9, st, values,
-                                          channels, int((~keep).sum()))
+                                          channels, int((~keep).sum()),
+                                          _tags(msgs) if types[topic] == _ARRAY else None)
     plant_info = None
     run_id = custom.get(CUSTOM_PREFIX + 'run_id')
     if 'plant_info' in topics and topics['plant_info'].values:

@@ -15,7 +15,7 @@ from .align import bag_series
 from .reader import read_bag
 from .recovery import recover_bag
 
-__all__ = ['analyze_bag', 'analyze_bag_report']
+__all__ = ['analyze_bag', 'analyze_bag_report', 'export_series', 'speed_text']
 
 
 def analyze_bag(path, settle_time=None, bag=None):
@@ -67,7 +67,27 @@ def analyze_bag(path, settle_time=None, bag=None):
         'messages': {k.lstrip('/'): v for k, v in bag.message_counts.items()},
         'duplicates': {k: v.duplicates for k, v in bag.topics.items() if v.duplicates},
     })
+    from ..analysis.response import command_summary
+    controller = bag.controller
+    c = s['commands']
+    out['commands'] = command_summary(s['t'], c['values'], c['names'],
+                                      summary.settle_time,
+                                      (controller or {}).get('command_limit'), c['units'])
+    out['speed_history'] = [{'t': t, 'speed': u} for t, u in s['speeds']]
+    out['controller'] = controller
+    out['disturbance_schedule'] = bag.disturbance_schedule
     return out
+
+
+def speed_text(history, final=None):
+    """``'U = 17.447 m/s'``, or with changes ``'U = 17.447 m/s, 10.3 m/s from 4.000 s'``
+    (``history``: ``[{'t', 'speed'}]``; ``final``: the speed when there is no history).
+    """
+    if not history:
+        return '' if final is None else f'U = {final:g} m/s'
+    parts = [f'{history[0]["speed"]:g} m/s'] + [f'{h["speed"]:g} m/s from {h["t"]:.3f} s'
+                                                 for h in history[1:]]
+    return 'U = ' + ', '.join(parts)
 
 
 def _region_report(bag, series, speed):
@@ -103,9 +123,42 @@ def analyze_bag_report(path, settle_time=None, plot=None):
     info = bag.plant_info or {}
     if plot:
         from ..analysis.plots import bag_figure
-        speed = f' at U = {out["speed"]:g} m/s' if out.get('speed') is not None else ''
+        speed = speed_text(out['speed_history'], out.get('speed'))
+        speed = f' at {speed}' if speed else ''
         title = (f'{info.get("model", "recorded run")}{speed}: {out["regime"]}, '
                  f'{out["frequency"]:.2f} Hz  ({os.path.basename(os.path.abspath(path))}, '
                  f'{out["steps"]} steps, model {out.get("model_hash") or "?"})')
         bag_figure(bag_series(bag), out, plot, title)
     return out, info
+
+
+def export_series(bag, path, kind):
+    """Write a bag's aligned time histories (:func:`~aeroservo_sim.bags.align.bag_series`)
+    to ``path`` as ``kind``: {'.csv', '.npz', '.parquet'}; returns the column names.
+
+    Columns: ``t``, the coordinates (``<name>``), their rates (``<name>_dot``), the reference
+    (``v_<name>``), ``region``, and each command channel (``command_<name>``; NaN where a
+    step has no recorded command), all in SI units.
+    """
+    s = bag_series(bag)
+    cols = {'t': s['t']}
+    for i, n in enumerate(s['names']):
+        cols[n] = s['signals'][:, i]
+    for n in s['names']:
+        cols[f'{n}_dot'] = s['rates'][n]
+    cols[f'v_{s["ref_name"]}'] = s['ref']
+    if s['region'] is not None:
+        cols['region'] = np.asarray(s['region'], float)
+    for i, n in enumerate(s['commands']['names']):
+        cols[f'command_{n}'] = s['commands']['values'][:, i]
+    if kind == '.npz':
+        with open(path, 'wb') as f:
+            np.savez(f, **cols)
+    elif kind == '.parquet':
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        pq.write_table(pa.table({k: np.asarray(v) for k, v in cols.items()}), path)
+    else:
+        np.savetxt(path, np.column_stack(list(cols.values())), delimiter=',',
+                   header=','.join(cols), comments='')
+    return list(cols)

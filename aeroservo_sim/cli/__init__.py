@@ -1,7 +1,8 @@
 """``aeroservo-sim``: the command line, a thin argparse layer over the core.
 
 One module per verb (``flutter``, ``simulate``, ``sweep``, ``run``, ``analyze``, ``demo``,
-``study``, ``import_zaero``),
+``study``, ``import_zaero``; ``param``, ``pause``, ``resume``, ``step``, ``reset`` talk to a
+running graph),
 each with ``register(subparsers)`` and its command function; shared validators in
 :mod:`.validators`, shared output helpers in :mod:`.common`; no verb imports another.
 Bad input gives one line naming the file, field or option, and exit status 2 (no traceback).
@@ -16,7 +17,8 @@ from ..inputs.errors import InputError
 __all__ = ['main', 'build_parser', 'VERBS']
 
 #: The verb modules, in the order of ``--help``.
-VERBS = ('flutter', 'simulate', 'sweep', 'study', 'run', 'analyze', 'demo', 'import_zaero')
+VERBS = ('flutter', 'simulate', 'sweep', 'study', 'run', 'analyze', 'demo', 'import_zaero',
+         'param', 'pause', 'resume', 'step', 'reset')
 
 
 class _Parser(argparse.ArgumentParser):

@@ -15,14 +15,20 @@ from .. import defaults
 from ..inputs import limits
 from ..inputs.errors import InputError
 from ..vocabulary import TRIM_SOURCES
-from .validators import airspeed, gust_spec, initial_item, positive_float
+from .validators import (airspeed, gust_spec, initial_item, positive_float, scheduled_change,
+                         scheduled_ramp)
 
 __all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'progress_bar', 'load_model_arg',
            'add_model_options', 'add_speed_argument', 'add_duration_argument',
-           'add_controller_argument', 'add_start_arguments', 'initial_items', 'named_gust',
+           'add_controller_argument', 'add_start_arguments', 'add_schedule_arguments',
+           'run_schedule', 'add_graph_arguments', 'add_graph_verb',
+           'talk_to_graph', 'initial_items', 'named_gust',
            'print_json_or_table', 'print_rms', 'print_regions',
-           'print_bag_summary', 'show_progress', 'print_outcome', 'stop_signals']
+           'print_bag_summary', 'show_progress', 'print_outcome', 'stop_signals',
+           'print_commands']
 
+#: How the default model is shown in help texts; the file is :func:`aeroservo_sim.defaults.
+#: default_model`, found from any working directory.
 DEFAULT_MODEL = os.path.join('config', 'models', 'conner_freeplay.yaml')
 
 
@@ -67,8 +73,8 @@ def progress_bar(label):
 
 def add_model_options(parser):
     """``--model``, ``--json``, ``--plot``: the options every offline verb has."""
-    parser.add_argument('--model', default=DEFAULT_MODEL, metavar='FILE',
-                        help=f'model file (YAML; default {DEFAULT_MODEL})')
+    parser.add_argument('--model', default=None, metavar='FILE',
+                        help=f'model file (YAML; default the shipped {DEFAULT_MODEL})')
     parser.add_argument('--json', action='store_true', help='print one JSON object')
     parser.add_argument('--plot', metavar='PNG', help='write a figure')
 
@@ -117,6 +123,83 @@ def add_start_arguments(parser):
                         help="trim state: computed here (default) or the case's stored vector")
 
 
+def add_schedule_arguments(parser):
+    """``--at``, ``--ramp``, ``--schedule`` (run, simulate): run-time changes at sim times
+    (:mod:`aeroservo_sim.engine.schedule`), in the order given.
+    """
+    parser.add_argument('--at', dest='schedule_entries', type=scheduled_change,
+                        action='append', metavar='T:speed=U|T:pause',
+                        help='at sim time T [s] set the airspeed to U [m/s], or pause the graph '
+                             '(repeatable; at the nearest step)')
+    parser.add_argument('--ramp', dest='schedule_entries', type=scheduled_ramp,
+                        action='append', metavar='T0:T1:speed=U0:U1',
+                        help='ramp the airspeed from U0 to U1 [m/s] between sim times T0 and T1 '
+                             '[s] (repeatable)')
+    parser.add_argument('--schedule', metavar='FILE',
+                        help="a schedule YAML file: entries as --at / --ramp take them, under "
+                             "'changes' (the command line's entries follow the file's)")
+
+
+def run_schedule(args, dt, duration):
+    """The :class:`~aeroservo_sim.engine.schedule.RunSchedule` of ``--schedule``, ``--at``
+    and ``--ramp`` (None without any).
+
+    Raises
+    ------
+    InputError
+        For a bad file or entry, overlapping changes, or one after the end of the run.
+    """
+    from ..engine.schedule import RunSchedule, load_schedule_file
+    entries = load_schedule_file(args.schedule) if args.schedule else []
+    entries += args.schedule_entries or []
+    if not entries:
+        return None
+    schedule = RunSchedule(entries, dt)
+    schedule.check_duration(duration)
+    if any(c.name == 'pause' for c in schedule.at(0)):
+        raise InputError('a pause at t = 0 is a paused start; schedule it later', '--at')
+    return schedule
+
+
+def add_graph_arguments(parser):
+    """``--namespace``, ``--timeout`` (param, pause, resume, step, reset): the running graph
+    a verb talks to, on the ROS domain of ``ROS_DOMAIN_ID``.
+    """
+    parser.add_argument('--namespace', default='', metavar='NS',
+                        help="the graph's namespace (as given to aeroservo-sim run "
+                             '--namespace); the domain is $ROS_DOMAIN_ID')
+    parser.add_argument('--timeout', type=positive_float, default=10.0, metavar='SECONDS',
+                        help='wall time to wait for the node to answer [s] (10)')
+
+
+def add_graph_verb(sub, name, help, func):
+    """A verb that talks to a running graph: its parser, with :func:`add_graph_arguments`,
+    calling ``func(args)``.
+    """
+    parser = sub.add_parser(name, help=help)
+    add_graph_arguments(parser)
+    parser.set_defaults(func=func)
+    return parser
+
+
+def talk_to_graph(args, action):
+    """``action(graph)`` on a :class:`~aeroservo_sim.graph.control.GraphControl` of the
+    graph in ``--namespace``; its answer printed. Exit status 0, or 1 when no node answered
+    (or the node refused), with one line on stderr.
+    """
+    from ..graph.control import GraphControl, NoAnswer
+    try:
+        with GraphControl(args.namespace, args.timeout) as graph:
+            ok, text = action(graph)
+    except NoAnswer as exc:
+        ok, text = False, str(exc)
+    if not ok:
+        print(f'aeroservo-sim {args.command}: error: {text}', file=sys.stderr)
+        return 1
+    print(text)
+    return 0
+
+
 def initial_items(args):
     """The ``--initial`` items as the plant node's ``initial`` parameter (None: not given);
     ``rest`` and ``model`` stand alone.
@@ -149,8 +232,12 @@ def named_gust(model, name):
 
 
 def load_model_arg(args, **params):
-    """The model of ``--model``, with named parameters replaced."""
+    """The model of ``--model`` (the shipped model without it), with named parameters
+    replaced.
+    """
     from ..model.schema import load_model
+    if args.model is None:
+        args.model = defaults.default_model()
     return load_model(args.model, parameters=params or None)
 
 
@@ -174,6 +261,19 @@ def print_rms(rms, units):
         unit = units.get(name, '')
         shown = f'{np.degrees(value):.4f} deg' if unit == 'rad' else f'{value:.6g} {unit}'
         print(f'RMS {name}: {shown}')
+
+
+def print_commands(commands):
+    """One line per command channel: RMS, peak and the time at the saturation limit."""
+    for name, c in (commands or {}).items():
+        if c.get('peak') is None:
+            print(f'command {name}: not recorded')
+            continue
+        unit = f' {c["unit"]}' if c.get('unit') else ''
+        rms = 'n/a' if c['rms'] is None else f'{c["rms"]:.4g}'
+        at = ('' if c.get('time_at_limit') is None else
+              f', {c["time_at_limit"]:.3f} s at the limit {c["limit"]:.4g}{unit}')
+        print(f'command {name}: RMS {rms}{unit}, peak {c["peak"]:.4g}{unit}{at}')
 
 
 def print_regions(out):
@@ -208,6 +308,7 @@ def print_bag_summary(out, info, plot=None, as_json=False):
     print_regions(out)
     print(f'dominant frequency: {out["frequency"]:.3f} Hz (of {out["reference"]})')
     print_rms(out['rms'], units)
+    print_commands(out.get('commands'))
     if plot:
         print(f'plot: {plot}')
 
@@ -236,6 +337,7 @@ def print_outcome(outcome):
               f'timeouts {status["timeouts"]}')
     if outcome.record:
         print(f'  bag: {outcome.record}')
+    print_commands(outcome.commands)
 
 
 @contextlib.contextmanager

@@ -72,7 +72,7 @@ def _case_model(parts):
     """The model file of a demo case (None: the plant's default, the Conner model)."""
     if parts is None:
         return None
-    from ..runtime.plant import default_model
+    from ..defaults import default_model
     return os.path.join(os.path.dirname(os.path.dirname(default_model())), *parts)
 
 

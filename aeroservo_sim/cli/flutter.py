@@ -48,9 +48,12 @@ def cmd_flutter(args):
         from ..analysis.plots import flutter_figure
         flutter_figure(results, args.plot, title=f'{model.name}: eigenvalues vs airspeed')
     regions = [r.as_dict() for r in results]
+    warnings = model.aero.fit_warnings          # fits worse than 5 % on the dense grid
     if args.json:
-        print(json.dumps({'model': model.name, 'regions': regions}))
+        print(json.dumps({'model': model.name, 'regions': regions, 'warnings': warnings}))
     else:
+        for line in warnings:
+            print(f'warning: {line}')
         print(f'{"region":>22s} {"first instability [m/s]":>24s} {"frequency [Hz]":>15s} '
               f'{"kind":>10s} {"flutter [m/s]":>14s} {"at [Hz]":>8s}')
         for r in regions:
@@ -90,8 +93,9 @@ def _sweep(args, model, speeds, parameter_sweep):
 
 def _closed_loop(args, model, speeds):
     from ..analysis.closedloop import closed_loop_flutter, delay_sweep
-    from ..engine.controllers import load_controller
-    ctrl = load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt)
+    from ..engine.controllers import Channels, load_controller
+    ctrl = load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt,
+                           Channels.from_model(model))
     try:
         if args.delays is not None:
             rows = delay_sweep(model, args.dt, ctrl, args.delays, speeds)

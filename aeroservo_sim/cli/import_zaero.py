@@ -8,7 +8,7 @@ import json
 import os
 import sys
 
-from .validators import existing_file, macroelement_label
+from .validators import existing_file, macroelement_label, positive_int
 
 __all__ = ['register', 'cmd_import_zaero']
 
@@ -27,6 +27,22 @@ def register(subparsers):
                    metavar='LABEL',
                    help='CAERO7 macroelement whose beam spline transfers bending but not '
                         'twist (repeatable; the shipped strut-braced wing uses STRUT)')
+    p.add_argument('--no-gap-fill', dest='gap_fill', action='store_false',
+                   help="fit the deck's MKAEROZ reduced frequencies only (default: add "
+                        'geometric points where consecutive k differ by a ratio above 2.5, '
+                        'so that none exceeds 2)')
+    p.add_argument('--rfa', choices=('roger', 'minimum-state'), default=None,
+                   help="the rational approximation (default: the deck's MINSTAT: Roger's "
+                        'method where its ITMAX is blank, else the minimum-state method)')
+    p.add_argument('--lags', type=positive_int, default=None, metavar='N',
+                   help="lag roots (Roger: per mode; minimum-state: in all), spaced as ZAERO's "
+                        "default (default: the deck's AEROLAG)")
+    p.add_argument('--free-terms', action='store_true',
+                   help="fit A1 and A2 of Q_hh where the deck's APCONST holds them at zero "
+                        '(the gust column keeps them at zero)')
+    p.add_argument('--gust-lags', type=positive_int, default=None, metavar='N',
+                   help="Roger's method: the gust column's own lag roots, ZAERO's spacing "
+                        "(default: Q_hh's)")
     p.add_argument('--json', action='store_true', help='print the import report as JSON')
     p.set_defaults(func=cmd_import_zaero)
 
@@ -40,7 +56,9 @@ def cmd_import_zaero(args):
     show = None if args.json or not sys.stderr.isatty() else (
         lambda stage: sys.stderr.write(f'import-zaero: {stage}\n'))
     try:
-        result = import_zaero(args.deck, progress=show, bending_only=args.bending_only)
+        result = import_zaero(args.deck, progress=show, bending_only=args.bending_only,
+                              gap_fill=args.gap_fill, rfa=args.rfa, lags=args.lags,
+                              free_terms=args.free_terms, gust_lags=args.gust_lags)
     except BulkError:
         raise
     except (ValueError, KeyError) as exc:
@@ -49,13 +67,27 @@ def cmd_import_zaero(args):
         raise InputError(str(exc), 'import-zaero') from None
     path = write_model(result, args.output, name)
     report = dict(result.report, model=path, timings=result.timings)
+    fv = result.report['fit_verification']
+    for line in fv['warnings']:
+        sys.stderr.write(f'import-zaero: warning: {line}\n')
     if args.json:
         print(json.dumps(report))
     else:
         r = result.report
         print(f'wrote {path} ({r["n_modes"]} modes, {r["n_boxes"]} boxes, M = {r["mach"]}, '
-              f'{len(r["k"])} reduced frequencies, {len(r["lag_roots"])} lags)')
-        print(f'Roger fit: largest element error {r["rfa_max_element_error"]:.3f} (Q_hh), '
-              f'{r["rfa_gust_max_element_error"]:.3f} (gust column)')
+              f'{len(r["k"])} reduced frequencies, {r["lag_states"]} aerodynamic lag states)')
+        print(f'rational fit: {r["rfa"]}')
+        added = fv['gap_fill']['added_k']
+        print(('gap fill: added k = ' + ', '.join(f'{x:.4g}' for x in added)
+               + f' to the deck\'s {len(fv["gap_fill"]["deck_k"])} ({fv["gap_fill"]["rule"]})')
+              if added else 'gap fill: none (the deck\'s reduced frequencies only)')
+        print(f'fit: largest element error {r["rfa_max_element_error"]:.3f} (Q_hh), '
+              f'{r["rfa_gust_max_element_error"]:.3f} (gust column) at the fitted k')
+        for key in ('Qhh', 'Qhg'):
+            v = fv[key]
+            print(f'verified on {v["n_k"]} k from {v["k_min"]:g} to {v["k_max"]:g}: '
+                  f'{v["name"]} worst {100 * v["worst_norm_error"]:.1f} % of ||Q|| at '
+                  f'k = {v["worst_k"]:.3g} ({100 * v["worst_norm_error_at_fitted_k"]:.1f} % '
+                  f'at the fitted k), largest element error {v["worst_term_error"]:.3f}')
         print('timings [s]: ' + ', '.join(f'{k} {v:.2f}' for k, v in result.timings.items()))
     return 0

@@ -6,9 +6,9 @@ import sys
 
 from .. import defaults
 from ..vocabulary import MODES, RELIABILITIES, STORAGES
-from .common import (add_controller_argument, add_duration_argument, add_speed_argument,
-                     add_start_arguments, initial_items, named_gust, print_outcome,
-                     show_progress, stop_signals)
+from .common import (add_controller_argument, add_duration_argument, add_schedule_arguments,
+                     add_speed_argument, add_start_arguments, initial_items, named_gust,
+                     print_outcome, run_schedule, show_progress, stop_signals)
 from .validators import cpu_list, domain_id
 
 __all__ = ['register', 'cmd_run']
@@ -24,6 +24,7 @@ def register(sub):
     r.add_argument('--model', metavar='FILE', help='model file for the plant')
     add_controller_argument(r)
     add_start_arguments(r)
+    add_schedule_arguments(r)
     r.add_argument('--record', metavar='DIR', help='record a rosbag2 to DIR')
     r.add_argument('--storage', choices=STORAGES, default='mcap',
                    help='bag storage format (mcap)')
@@ -62,7 +63,7 @@ def _model_file(args):
     ``model`` (a ``/**`` entry if there is none for the node), else the shipped one.
     """
     from ..graph.launcher import check_params_file
-    from ..runtime.plant import default_model
+    from ..defaults import default_model
     if args.model:
         return args.model
     found = {}
@@ -76,13 +77,16 @@ def _model_file(args):
 def cmd_run(args):
     from ..graph.launcher import RunRequest, run_graph
     amplitude, length, delay = _gust(args)
+    # checked here (one line, exit 2); the plant reads the entries again at its own dt
+    schedule = run_schedule(args, defaults.DT, args.duration)
     request = RunRequest(
         mode=args.mode, duration=args.duration, speed=args.speed, params=args.params,
         model=args.model, controller=args.controller, initial=initial_items(args), gust=amplitude,
         gust_length=length, gust_delay=delay, trim=args.trim, trim_source=args.trim_source,
         record=args.record, storage=args.storage, cpus=args.cpus,
         lockstep_reliability=args.lockstep_reliability, log_dir=args.log_dir,
-        namespace=args.namespace, domain=args.domain)
+        namespace=args.namespace, domain=args.domain,
+        schedule=' '.join(schedule.texts()) if schedule else '')
     with stop_signals():
         outcome = run_graph(request, None if args.json else show_progress(args.duration))
     if args.json:

@@ -10,8 +10,10 @@ from ..inputs.errors import InputError
 from ..runtime.parameters import parse_initial
 from ..vocabulary import SWITCHING_MODES
 from .common import (add_controller_argument, add_duration_argument, add_model_options,
-                     add_speed_argument, add_start_arguments, atomic_write, check_png,
-                     initial_items, load_model_arg, named_gust, print_regions, print_rms)
+                     add_schedule_arguments, add_speed_argument, add_start_arguments,
+                     atomic_write, check_png, run_schedule,
+                     initial_items, load_model_arg, named_gust, print_commands, print_regions,
+                     print_rms)
 from .validators import amplitude_frequency, check_run_size, nonnegative_float, time_step
 
 __all__ = ['register', 'cmd_simulate', 'initial_condition', 'run_speed']
@@ -32,6 +34,7 @@ def register(sub):
     s.add_argument('--switching', choices=SWITCHING_MODES, default=defaults.SWITCHING,
                    help='region switching at step boundaries or at the located event')
     add_controller_argument(s)
+    add_schedule_arguments(s)
     s.add_argument('--settle-time', type=nonnegative_float, metavar='T0',
                    help='start of the settled part for RMS [s] (default: half the run)')
     s.add_argument('--out', metavar='FILE', help='write the time histories (.csv or .npz)')
@@ -72,7 +75,7 @@ def _disturbances(args, model, speed):
 
 def cmd_simulate(args):
     from ..analysis.response import region_report, summarize
-    from ..engine.controllers import load_controller
+    from ..engine.controllers import Channels, ControllerError, load_controller
     from ..engine.simulate import simulate
     check_png(args.plot)
     if args.out and os.path.splitext(args.out)[1].lower() not in ('.csv', '.npz'):
@@ -81,8 +84,11 @@ def cmd_simulate(args):
     model = load_model_arg(args)
     check_run_size(args.duration, args.dt, model)
     speed = run_speed(args, model)
-    ctrl = (load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt)
-            if args.controller else None)
+    ctrl = (load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt,
+                            Channels.from_model(model)) if args.controller else None)
+    schedule = run_schedule(args, args.dt, args.duration)
+    if schedule and args.trim:
+        raise InputError('--trim runs take no schedule (--at, --ramp, --schedule)', '--trim')
     try:
         if args.trim:
             from ..analysis.trim import trimmed_simulation
@@ -95,7 +101,11 @@ def cmd_simulate(args):
         else:
             result = simulate(model, speed, args.duration, args.dt,
                               initial=initial_condition(args, model), switching=args.switching,
-                              disturbances=_disturbances(args, model, speed), controller=ctrl)
+                              disturbances=_disturbances(args, model, speed), controller=ctrl,
+                              schedule=schedule)
+    except ControllerError as exc:       # the law failed: no result (not a regime), exit 1
+        print(f'aeroservo-sim simulate: error: {exc}', file=sys.stderr)
+        return 1
     except InputError:
         raise
     except ValueError as exc:
@@ -109,17 +119,22 @@ def cmd_simulate(args):
     out = summary.as_dict()
     out.update({'speed': speed, 'dt': args.dt, 'switching': args.switching,
                 'events': result.events, 'diverged_at': result.diverged_at, **regions})
+    out['commands'] = _commands(result, model, ctrl, summary.settle_time)
     if 'trim' in result.meta:
         out['trim'] = result.meta['trim']
+    if schedule:
+        out['schedule'] = schedule.as_list()      # applied at the nearest step (exactly)
     if args.out:
         atomic_write(args.out, lambda tmp: _write_result(result, tmp, args.out))
     if args.plot:
         from ..analysis.plots import time_history_figure
         units = {c.name: c.unit for c in model.coordinates}
         series = [(n, units[n], result.coordinate(n)) for n in result.coordinates]
+        commands = [(i.name, i.unit, result.command[:, j]) for j, i in enumerate(model.inputs)]
         time_history_figure(result.t, series, args.plot,
                             title=f'{model.name} at U = {speed:g} m/s: {summary.regime}',
-                            regions=(result.region, result.regions))
+                            regions=(result.region, result.regions), commands=commands,
+                            command_summary=out['commands'], settle_time=summary.settle_time)
     if args.json:
         print(json.dumps(out))
     else:
@@ -127,7 +142,21 @@ def cmd_simulate(args):
         print_regions(out)
         print(f'dominant frequency: {summary.frequency:.3f} Hz')
         print_rms(summary.rms, {c.name: c.unit for c in model.coordinates})
+        print_commands(out['commands'])
     return 0
+
+
+def _commands(result, model, ctrl, settle_time):
+    """The command summary (:func:`~aeroservo_sim.analysis.response.command_summary`) of the
+    controller's commands, its ``command_limit`` the saturation limit.
+    """
+    from ..analysis.response import command_summary
+    names = [i.name for i in model.inputs]
+    if result.command is None:
+        return {}
+    return command_summary(result.t, result.command, names, settle_time,
+                           getattr(ctrl, 'command_limit', None),
+                           {i.name: i.unit for i in model.inputs})
 
 
 def _write_result(result, tmp, name):
@@ -139,6 +168,11 @@ def _write_result(result, tmp, name):
     for i, s in enumerate(result.parameters):
         cols[f'v_{s}'] = result.v[:, i]
     cols['region'] = result.region
+    for i, s in enumerate(result.inputs):           # every input: commands, pilot, gust
+        cols[f'u_{s}'] = result.u[:, i]
+    if result.command is not None:                  # the controller's own command
+        for i, s in enumerate(result.inputs[:result.command.shape[1]]):
+            cols[f'command_{s}'] = result.command[:, i]
     if name.lower().endswith('.npz'):
         with open(tmp, 'wb') as f:
             np.savez(f, states=np.array(result.states), x=result.x, **cols)

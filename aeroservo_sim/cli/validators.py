@@ -13,7 +13,26 @@ __all__ = ['finite_float', 'positive_float', 'nonnegative_float', 'nonnegative_i
            'positive_int', 'int_list', 'range_spec', 'name_value', 'name_range', 'initial_item',
            'amplitude_frequency', 'gust_spec', 'cpu_list', 'existing_file',
            'macroelement_label', 'domain_id', 'airspeed', 'time_step', 'analysis_delay',
-           'delay_list', 'check_speeds', 'check_run_size']
+           'delay_list', 'check_speeds', 'check_run_size', 'scheduled_change',
+           'scheduled_ramp']
+
+
+def scheduled_change(text):
+    """``--at T:NAME=VALUE`` or ``T:pause`` (:func:`aeroservo_sim.engine.schedule.parse_at`)."""
+    from ..engine.schedule import parse_at
+    try:
+        return parse_at(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from None
+
+
+def scheduled_ramp(text):
+    """``--ramp T0:T1:NAME=FROM:TO`` (:func:`aeroservo_sim.engine.schedule.parse_ramp`)."""
+    from ..engine.schedule import parse_ramp
+    try:
+        return parse_ramp(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(exc.message) from None
 
 
 def finite_float(text):

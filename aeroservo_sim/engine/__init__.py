@@ -17,6 +17,8 @@ controllers
     Control laws (gain, state space, LQG, user classes) and the check of their commands.
 disturbances
     Discrete gusts, Dryden / von Karman turbulence and pilot inputs.
+schedule
+    Run-time changes at sim times (airspeed steps and ramps, pauses), by step.
 
 Entry point: :func:`simulate.simulate`. Imports no rclpy and nothing of the analysis.
 """

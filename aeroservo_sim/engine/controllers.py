@@ -17,13 +17,23 @@ the type and its matrices::
     G: [[0.0, -2.0, 0.0, 0.0]]
 
 A user class is named explicitly as ``module:Class`` (imported only then; the module must be
-importable, e.g. on PYTHONPATH) and constructed with ``n_outputs``, ``n_inputs``, ``dt`` and
-the ``options`` mapping of the file, if any.
+importable: on PYTHONPATH, or, for a controller file, a ``module.py`` next to the file) and
+constructed with ``n_outputs``, ``n_inputs``, ``dt`` and the ``options`` mapping of the file,
+if any. A law that names its channels rather than hard-coding indices declares a ``channels``
+parameter (or a class attribute ``channels = None``) and gets a :class:`Channels`: the plant's
+sensor and input names and units, in the order of ``y`` and ``u``::
+
+    class PitchFeedback:
+        def __init__(self, n_outputs, n_inputs, dt, channels, gain=-0.05):
+            self.pitch = channels.output('alpha_dot')      # the index of y by name
 """
 import importlib
+import inspect
 import math
 import os
+import sys
 import weakref
+from typing import NamedTuple
 
 import numpy as np
 
@@ -33,11 +43,74 @@ from ..model.regions import RegionGrid
 
 __all__ = ['ZeroController', 'GainController', 'StateSpaceController', 'ScheduledGain',
            'LoopImperfections', 'load_controller', 'check_command', 'controller_name',
-           'CONTROLLER_TYPES']
+           'ControllerError', 'step_law', 'Channel', 'Channels', 'CONTROLLER_TYPES']
 
 CONTROLLER_TYPES = ('zero', 'gain', 'state_space', 'scheduled_gain', 'class')
 LOOP_KEYS = ('delay_steps', 'sensor_noise', 'noise_seed', 'command_limit', 'rate_limit',
              'sensor_bandwidth')
+
+
+class Channel(NamedTuple):
+    """One sensor or input of the plant: ``(name, unit)``."""
+
+    name: str
+    unit: str
+
+
+class Channels:
+    """The plant's sensors (``outputs``, the entries of ``y``) and inputs (``inputs``, the
+    entries of the command ``u``), each a list of :class:`Channel` ``(name, unit)`` in vector
+    order: what a control law gets to look its channels up by name.
+
+    Built from the model offline (:meth:`from_model`) and from the plant's latched
+    ``plant_info`` in the controller node (:meth:`from_info`): the same names in both.
+
+    Parameters
+    ----------
+    outputs, inputs : sequence of (str, str)
+        ``(name, unit)`` of every sensor and every input, in order.
+    """
+
+    def __init__(self, outputs, inputs):
+        self.outputs = [Channel(str(n), str(u)) for n, u in outputs]
+        self.inputs = [Channel(str(n), str(u)) for n, u in inputs]
+
+    @classmethod
+    def from_model(cls, model):
+        """The channels of a :class:`~aeroservo_sim.model.system.Model`."""
+        return cls([(o.name, o.unit) for o in model.outputs],
+                   [(i.name, i.unit) for i in model.inputs])
+
+    @classmethod
+    def from_info(cls, info):
+        """The channels of a ``plant_info`` object (its ``sensors`` and ``inputs``)."""
+        return cls([(s['name'], s.get('unit', '')) for s in info['sensors']],
+                   [(i['name'], i.get('unit', '')) for i in info['inputs']])
+
+    def output(self, name):
+        """The index in ``y`` of the sensor ``name``.
+
+        Raises
+        ------
+        InputError
+            Naming the sensors the plant has, for a name it does not have.
+        """
+        return self._index(self.outputs, name, 'sensor')
+
+    def input(self, name):
+        """The index in ``u`` of the input ``name`` (InputError for an unknown one)."""
+        return self._index(self.inputs, name, 'input')
+
+    @staticmethod
+    def _index(channels, name, what):
+        for i, c in enumerate(channels):
+            if c.name == name:
+                return i
+        raise InputError(f'the plant has no {what} {name!r}; its {what}s are '
+                         f'{[c.name for c in channels]}', 'channels')
+
+    def __repr__(self):
+        return f'Channels(outputs={self.outputs!r}, inputs={self.inputs!r})'
 
 
 class ScheduledGain:
@@ -247,6 +320,8 @@ def check_command(u, n_inputs, law, source=None):
         Naming the law's class (and file): not numbers, or not ``n_inputs`` of them.
     """
     try:
+        if u is None:                   # (np.asarray(None, float) is a NaN)
+            raise TypeError('None')
         arr = np.asarray(u, dtype=float)
     except (TypeError, ValueError):
         raise _command_error(f'returned {_shown(u)}; expected {n_inputs} number(s), one per '
@@ -254,6 +329,9 @@ def check_command(u, n_inputs, law, source=None):
     if arr.size != n_inputs:
         raise _command_error(f'returned {arr.size} value(s); expected {n_inputs}, one per '
                              'model input', law, source)
+    if not all(map(math.isfinite, arr.ravel().tolist())):   # (0.25 us; np.isfinite 1 us)
+        raise _command_error(f'returned {_shown(arr.ravel().tolist())}: NaN or Inf', law,
+                             source)
     return arr.reshape(n_inputs)
 
 
@@ -270,6 +348,105 @@ def _command_error(message, law, source):
     if source:
         return InputError(message, source, f'class {name}: step()')
     return InputError(message, name, 'step()')
+
+
+class ControllerError(Exception):
+    """A control law failed during a run: it raised (SystemExit included), or returned a
+    command that is not ``n_inputs`` finite numbers. The run ends with it, offline and in the
+    graph; the message names the law, the step, the sim time and the cause.
+
+    Attributes
+    ----------
+    law : str
+        ``module:Class`` of the law (and its controller file, if any).
+    step : int
+        The step whose sensors the law was answering.
+    time : float
+        Its sim time [s].
+    error : str
+        ``ExceptionType: message`` (what the law raised, or the bad command's InputError).
+    where : str or None
+        The line of the law's code that raised (``file:line in function: source``; the
+        innermost frame outside the Python library), None for a bad command.
+    """
+
+    def __init__(self, law, step, time, error, where=None):
+        self.law, self.step, self.time, self.error, self.where = law, step, time, error, where
+        text = f'the control law {law} failed at step {step}, t = {time:.6g} s: {error}'
+        super().__init__(text + (f' (at {where})' if where else ''))
+
+    def as_dict(self):
+        return {'law': self.law, 'step': self.step, 'sim_time': self.time,
+                'error': self.error, 'where': self.where}
+
+
+def _law_label(law, source):
+    """``module:Class (file)`` of a law; a law wrapped in :class:`LoopImperfections` by the
+    inner law's class and the file.
+    """
+    inner = law.inner if isinstance(law, LoopImperfections) else law
+    source = source or getattr(law, 'source', None)
+    if not source:
+        try:
+            source = _LAW_FILES.get(inner)
+        except TypeError:            # not weakly referable, or unhashable
+            source = None
+    name = controller_name(inner)
+    return f'{name} ({source})' if source else name
+
+
+def _raise_site(tb):
+    """``file:line in function: source`` of the innermost frame of ``tb`` outside the
+    Python library and site-packages (the law's own line), else the innermost frame.
+    """
+    import sysconfig
+    import traceback
+    frames = traceback.extract_tb(tb)[1:] or traceback.extract_tb(tb)   # not step_law's own
+    if not frames:
+        return None
+    library = tuple(os.path.realpath(sysconfig.get_paths()[k]) for k in ('stdlib', 'purelib',
+                                                                         'platlib'))
+    own = [f for f in frames if not os.path.realpath(f.filename).startswith(library)]
+    f = (own or frames)[-1]
+    return f'{f.filename}:{f.lineno} in {f.name}' + (f': {f.line.strip()}' if f.line else '')
+
+
+def step_law(law, t, y, n_inputs, k, source=None):
+    """``law.step(t, y)`` checked (:func:`check_command`): the command of step ``k``.
+
+    The one call of a control law in a run, offline (:func:`aeroservo_sim.engine.simulate.
+    simulate`) and in the controller node.
+
+    Raises
+    ------
+    ControllerError
+        The law raised anything but KeyboardInterrupt (a ``SystemExit`` of the law's does not
+        end the process), or returned a bad command.
+    """
+    try:
+        u = law.step(t, y)
+    except KeyboardInterrupt:
+        raise
+    except InputError as exc:
+        if not isinstance(law, LoopImperfections):
+            raise ControllerError(_law_label(law, source), k, t, _exception_text(exc),
+                                  _raise_site(exc.__traceback__)) from None
+        # the inner law's bad command (LoopImperfections checks it)
+        raise ControllerError(_law_label(law, source), k, t, exc.message) from None
+    except BaseException as exc:  # noqa: BLE001 - a user's law: SystemExit is its failure too
+        raise ControllerError(_law_label(law, source), k, t, _exception_text(exc),
+                              _raise_site(exc.__traceback__)) from None
+    try:
+        return check_command(u, n_inputs, law, source)
+    except InputError as exc:
+        raise ControllerError(_law_label(law, source), k, t, exc.message) from None
+
+
+def _exception_text(exc):
+    text = ' '.join(str(exc).split())
+    if len(text) > 300:
+        text = text[:297] + '...'
+    return f'{type(exc).__name__}: {text}' if text else type(exc).__name__
 
 
 class ZeroController:
@@ -361,7 +538,7 @@ def _matrix(data, key, source, field=None):
     return np.atleast_2d(m)
 
 
-def load_controller(spec, n_outputs, n_inputs, dt):
+def load_controller(spec, n_outputs, n_inputs, dt, channels=None):
     """Build a controller from ``'zero'``, a YAML file, or ``'module:Class'``.
 
     Parameters
@@ -372,6 +549,9 @@ def load_controller(spec, n_outputs, n_inputs, dt):
         Sensor and command vector lengths of the plant.
     dt : float
         Plant time step [s].
+    channels : Channels, optional
+        The plant's sensor and input names and units, for a user class that asks for them
+        (a ``channels`` parameter of its constructor, or a class attribute ``channels``).
 
     Raises
     ------
@@ -381,13 +561,13 @@ def load_controller(spec, n_outputs, n_inputs, dt):
     if spec in (None, '', 'zero'):
         return ZeroController(n_outputs, n_inputs, dt)
     if os.path.isfile(spec) or spec.endswith(('.yaml', '.yml')):
-        return _from_file(spec, n_outputs, n_inputs, dt)
+        return _from_file(spec, n_outputs, n_inputs, dt, channels)
     if ':' in spec:
-        return _from_class(spec, n_outputs, n_inputs, dt, {})
+        return _from_class(spec, n_outputs, n_inputs, dt, {}, channels)
     raise InputError("expected 'zero', a controller .yaml file or 'module:Class'", spec)
 
 
-def _from_file(path, n_outputs, n_inputs, dt):
+def _from_file(path, n_outputs, n_inputs, dt, channels=None):
     data = safeyaml.load_file(path, limits.CONTROLLER_FILE_BYTES, InputError,
                               'controller file')
     if not isinstance(data, dict):
@@ -403,14 +583,14 @@ def _from_file(path, n_outputs, n_inputs, dt):
     unknown = sorted(set(map(str, data)) - allowed[kind])
     if unknown:
         raise InputError(f'unknown key(s) {unknown} for type {kind}', path)
-    inner = _base_from_file(data, kind, path, n_outputs, n_inputs, dt)
+    inner = _base_from_file(data, kind, path, n_outputs, n_inputs, dt, channels)
     loop = {k: data[k] for k in LOOP_KEYS if k in data}
     if not loop:
         return inner
     return LoopImperfections(inner, n_outputs, n_inputs, dt, source=path, **loop)
 
 
-def _base_from_file(data, kind, path, n_outputs, n_inputs, dt):
+def _base_from_file(data, kind, path, n_outputs, n_inputs, dt, channels=None):
     if kind == 'zero':
         return ZeroController(n_outputs, n_inputs, dt)
     if kind == 'gain':
@@ -435,27 +615,131 @@ def _base_from_file(data, kind, path, n_outputs, n_inputs, dt):
         raise InputError('must be a mapping', path, 'options')
     if not isinstance(data.get('class'), str):
         raise InputError("must name the class as 'module:Class'", path, 'class')
-    law = _from_class(data['class'], n_outputs, n_inputs, dt, options)
+    law = _from_class(data['class'], n_outputs, n_inputs, dt, options, channels,
+                      folder=os.path.dirname(os.path.abspath(path)))
     _remember_file(law, path)
     return law
 
 
-def _from_class(spec, n_outputs, n_inputs, dt, options):
+def _import(module_name, spec, folder=None):
+    """The module of a user law: importable as it is, else (for a controller file) the
+    ``module.py`` (or package) in the file's ``folder``.
+    """
+    try:
+        return importlib.import_module(module_name)
+    except ImportError as exc:
+        missing = getattr(exc, 'name', None)
+        first = module_name.split('.')[0]
+        if folder is not None and missing == first and (
+                os.path.isfile(os.path.join(folder, first + '.py'))
+                or os.path.isdir(os.path.join(folder, first))):
+            sys.path.insert(0, folder)
+            try:
+                return importlib.import_module(module_name)
+            except ImportError as inner:
+                exc = inner
+            finally:
+                if folder in sys.path:
+                    sys.path.remove(folder)
+        where = (f'put {first}.py next to the controller file (in {folder})' if folder
+                 else f'name it in a controller file (type: class) with {first}.py next to it')
+        raise InputError(f'cannot import module {module_name!r} ({exc}): put the folder that '
+                         'holds it on PYTHONPATH (aeroservo-sim run passes PYTHONPATH on to '
+                         f'the nodes), or {where}', spec) from None
+
+
+def _wants_channels(cls):
+    """Whether a user class takes the :class:`Channels`: a ``channels`` parameter of its
+    constructor (``'argument'``), a class attribute ``channels`` (``'attribute'``), or
+    neither (None: the old signature, ``(n_outputs, n_inputs, dt, **options)``).
+    """
+    try:
+        if 'channels' in inspect.signature(cls).parameters:
+            return 'argument'
+    except (TypeError, ValueError):       # no signature to read (a builtin, a C type)
+        pass
+    return 'attribute' if hasattr(cls, 'channels') else None
+
+
+def _from_class(spec, n_outputs, n_inputs, dt, options, channels=None, folder=None):
     module_name, _, class_name = spec.partition(':')
     if not module_name or not class_name:
         raise InputError("expected 'module:Class'", spec)
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise InputError(f'cannot import module {module_name!r} ({exc})', spec) from None
+    module = _import(module_name, spec, folder)
     cls = getattr(module, class_name, None)
     if cls is None:
         raise InputError(f'module {module_name!r} has no {class_name!r}', spec)
+    wants = _wants_channels(cls)
+    if wants and channels is None:
+        raise InputError('the controller class asks for the channels (names and units), which '
+                         'this command does not give it', spec)
+    if wants == 'argument':
+        if 'channels' in options:
+            raise InputError("'channels' is given by the plant, not by the options", spec)
+        options = dict(options, channels=channels)
     try:
         ctrl = cls(n_outputs=n_outputs, n_inputs=n_inputs, dt=dt, **options)
     except TypeError as exc:
         raise InputError(f'cannot construct the controller: {exc}', spec) from None
+    except InputError as exc:     # the law's own lookup (Channels.output): a channel it lacks
+        raise InputError(f'cannot construct the controller: {exc.message}', spec) from None
+    except ValueError as exc:     # the law's own check of its options or channels
+        raise InputError(f'cannot construct the controller: {exc}', spec) from None
+    if wants == 'attribute':
+        ctrl.channels = channels              # before the first step
     for method in ('reset', 'step'):
         if not callable(getattr(ctrl, method, None)):
             raise InputError(f'the controller class has no {method}() method', spec)
     return ctrl
+
+
+def describe_controller(spec):
+    """What a run records of its controller (the bag's metadata): ``{'spec', 'type',
+    'options', 'file', 'sha256', 'command_limit', 'rate_limit'}``.
+
+    ``spec`` as :func:`load_controller` takes it. For a controller file: its type, its
+    ``options`` and loop keys (``command_limit``, ``delay_steps``, ...; matrices left out),
+    and the SHA-256 of its bytes; for ``module:Class``: the module's file and its SHA-256
+    where the module can be found without importing it. Nothing here raises for a file that
+    cannot be read: the field is then None (the run itself reports the error).
+    """
+    import hashlib
+    out = {'spec': spec or 'zero', 'type': None, 'options': {}, 'file': None, 'sha256': None,
+           'command_limit': None, 'rate_limit': None}
+    if spec in (None, '', 'zero'):
+        out['type'] = 'zero'
+        return out
+    path = spec if os.path.isfile(spec) else None
+    if path is None and ':' in spec:
+        out['type'] = 'class'
+        import importlib.util
+        try:
+            found = importlib.util.find_spec(spec.partition(':')[0])
+            path = found.origin if found is not None and found.has_location else None
+        except (ImportError, ValueError):
+            path = None
+    if path is None:
+        return out
+    out['file'] = os.path.abspath(path)
+    try:
+        with open(path, 'rb') as f:
+            data = f.read(limits.CONTROLLER_FILE_BYTES + 1)
+    except OSError:
+        return out
+    out['sha256'] = hashlib.sha256(data).hexdigest()
+    if out['type'] == 'class':
+        return out
+    try:
+        content = safeyaml.load_file(path, limits.CONTROLLER_FILE_BYTES, InputError,
+                                     'controller file')
+    except InputError:
+        return out
+    if isinstance(content, dict):
+        out['type'] = content.get('type')
+        out['options'] = {k: content[k] for k in ('class', 'options', *LOOP_KEYS)
+                          if k in content}
+        for key in ('command_limit', 'rate_limit'):
+            value = content.get(key)
+            out[key] = float(value) if isinstance(value, (int, float)) and not isinstance(
+                value, bool) else None
+    return out

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .controllers import check_command
+from .controllers import step_law
 from ..model.database import RuntimeDatabase, with_static_load
 from .disturbances import PilotInput, input_history
 from ..model.regions import diverged
@@ -52,6 +52,14 @@ class SimulationResult:
     diverged_at: float = None
     events: int = 0
     meta: dict = field(default_factory=dict)
+
+    @property
+    def command(self):
+        """The controller's command of each step (N, n_control): the control channels of
+        ``u`` without the pilot inputs (zeros for a run without a controller); None where
+        the result does not say.
+        """
+        return self.meta.get('command')
 
     def coordinate(self, name):
         """Time history of a generalized coordinate (or any state) by name."""
@@ -131,7 +139,8 @@ def result_from_run(model, sub, U, out, switching, speed, dt):
         parameters=[p.name for p in model.nonlinear_parameters], regions=model.region_names,
         coordinates=model.coordinate_names, speed=float(speed), dt=float(dt),
         switching=switching, status=STATUS_NAMES[status],
-        diverged_at=(float(t[last]) if status == STATUS_DIVERGED else None), events=events)
+        diverged_at=(float(t[last]) if status == STATUS_DIVERGED else None), events=events,
+        meta={'command': np.zeros((keep, len(model.inputs)))})
 
 
 def _check_backend(backend):
@@ -282,9 +291,18 @@ class Simulator:
         return self.status
 
 
+def _apply_changes(sim, changes):
+    """The scheduled changes of a step (:meth:`aeroservo_sim.engine.schedule.RunSchedule.at`)
+    on a :class:`Simulator`: airspeeds; a pause waits for nothing offline.
+    """
+    for change in changes:
+        if change.name == 'speed':
+            sim.set_speed(change.value)
+
+
 def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
              disturbances=None, controller=None, database=None, x0=None, trim_force=None,
-             backend='auto'):
+             backend='auto', schedule=None):
     """Simulate ``model`` at ``speed`` [m/s] for ``duration`` [s].
 
     Parameters
@@ -318,11 +336,21 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         ``switch``, else numpy. The ROS plant node steps a :class:`Simulator` with the same
         choice (its ``backend`` parameter), so a lockstep ROS run reproduces the offline run
         of the same backend bit for bit.
+    schedule : aeroservo_sim.engine.schedule.RunSchedule, optional
+        Airspeed steps and ramps at sim times, applied at their step before its outputs, as
+        the plant node applies them (a lockstep run with the same schedule is this run bit for
+        bit); pauses change nothing offline. ``result.speed`` is the airspeed at the start.
 
     Returns
     -------
     SimulationResult
         Truncated at divergence, with ``status = 'diverged'`` (no overflow, no NaN).
+
+    Raises
+    ------
+    aeroservo_sim.engine.controllers.ControllerError
+        The controller raised, or returned a command that is not one finite number per
+        model input (naming the law, the step and its sim time): there is no result.
     """
     _check_backend(backend)
     if not duration > 0:
@@ -337,7 +365,7 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         x0 = initial_state(model, sub.states, initial, trim_force, speed)
     nsteps = int(round(duration / dt))
     U = input_rows(model, disturbances, sub, nsteps, dt, extra=1)
-    if controller is None and _compiled(sub, backend):
+    if controller is None and not schedule and _compiled(sub, backend):
         from . import kernels                  # the whole run in one compiled call
         out = kernels.run(sub, x0, U[:nsteps], switching, model.limits, model.n, 'compiled')
         return result_from_run(model, sub, U, out, switching, speed, dt)
@@ -349,20 +377,26 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     X = np.empty((nsteps + 1, len(states)))
     Y = np.empty((nsteps + 1, len(sim.sub.outputs)))
     R = np.empty(nsteps + 1, dtype=np.int64)
+    command = np.zeros((nsteps + 1, nc))         # the controller's command of each step
     X[0], R[0] = sim.x, sim.region
     if controller is not None:
         controller.reset()
     u_ctrl = np.zeros(nc)
     last = nsteps
     for k in range(nsteps + 1):
+        if schedule:
+            _apply_changes(sim, schedule.at(k))
         u = U[k].copy()
         u[:nc] += u_ctrl
         y = sim.outputs(u)
         Y[k] = y
         if k == nsteps:
+            command[k] = u_ctrl                   # (held: no command is computed for it)
+            U[k] = u                              # the inputs of the last outputs, as above
             break
         if controller is not None:
-            u_ctrl = check_command(controller.step(t[k], y), nc, controller)
+            u_ctrl = step_law(controller, t[k], y, nc, k)   # ControllerError: the run ends
+            command[k] = u_ctrl
             u = U[k].copy()
             u[:nc] += u_ctrl
             U[k] = u
@@ -378,4 +412,4 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         coordinates=model.coordinate_names, speed=float(speed), dt=float(dt),
         switching=switching, status=sim.status,
         diverged_at=(float(t[last]) if sim.status == 'diverged' else None),
-        events=sim.events)
+        events=sim.events, meta={'command': command[:keep]})

@@ -9,6 +9,7 @@ everything cleanly (SIGINT, then SIGTERM, then SIGKILL), and report a :class:`Ru
 import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -32,6 +33,10 @@ NODES = {
     'disturbance_node': 'aeroservo_sim.nodes.disturbance_node',
     'recorder_node': 'aeroservo_sim.nodes.recorder_node',
 }
+
+
+#: The prefix of an rclpy log line: ``[ERROR] [1712345678.123456789] [controller_node]: ``.
+_ROS_LOG_PREFIX = re.compile(r'^\[(ERROR|FATAL)\] \[[0-9.]+\] \[[^\]]*\]: ')
 
 
 def namespace_of(text):
@@ -133,9 +138,11 @@ class NodeProcesses:
         if any(line.startswith('Traceback') for line in lines):
             tail = [line for line in lines if line and not line.startswith(' ')]
             return tail[-1] if tail else ''
-        for line in lines:
+        logged = [line for line in lines if line.startswith(('[ERROR]', '[FATAL]'))]
+        for line in logged + lines:
             if 'error' in line.lower() or '[FATAL]' in line:
-                return line.strip()
+                # without rclpy's '[ERROR] [stamp] [node]: ' (the node is named already)
+                return _ROS_LOG_PREFIX.sub('', line.strip(), count=1)
         return ''
 
     def describe_exit(self, name):
@@ -347,7 +354,8 @@ class RunRequest:
     ``speed`` None: the params file's, else the model's ``flight.speed``. ``initial`` None:
     the model's initial condition. ``gust`` a 1-cosine gust amplitude [m/s] (its length and
     start time ``gust_length``, ``gust_delay``; None: the defaults), scheduled in the plant by
-    the disturbance node. ``trim`` a trim case of the model.
+    the disturbance node. ``trim`` a trim case of the model. ``schedule`` the plant's
+    run-time changes (its ``schedule`` parameter: entries separated by spaces).
     """
 
     mode: str = defaults.MODE
@@ -362,6 +370,7 @@ class RunRequest:
     gust_delay: float = None
     trim: str = None
     trim_source: str = 'computed'
+    schedule: str = ''
     record: str = None
     storage: str = 'mcap'
     cpus: str = None
@@ -396,6 +405,8 @@ class RunRequest:
         if self.trim:
             plant['trim'] = self.trim
             plant['trim_source'] = self.trim_source
+        if self.schedule:
+            plant['schedule'] = self.schedule
         if self.cpus:
             plant['cpus'] = ctrl['cpus'] = self.cpus
         if self.lockstep_reliability:
@@ -405,6 +416,23 @@ class RunRequest:
             # critical path of the loop; the disturbance node follows the plant's /clock
             dist['use_sim_time'] = True
         return {'plant_node': plant, 'controller_node': ctrl, 'disturbance_node': dist}
+
+    def recorded(self):
+        """The run parameters a bag records: the plant's, the controller
+        (:func:`~aeroservo_sim.engine.controllers.describe_controller`: spec, options, the
+        file's SHA-256) and the disturbance schedule the disturbance node is given.
+        """
+        from ..engine.controllers import describe_controller
+        dist = self.overrides()['disturbance_node']
+        schedule = []
+        if 'gust_amplitude' in dist:
+            schedule.append({'type': 'one_minus_cosine', 'amplitude': dist['gust_amplitude'],
+                             'length': dist.get('gust_length', defaults.GUST_LENGTH),
+                             'delay': dist.get('gust_delay', defaults.GUST_DELAY)})
+        return {**self.overrides()['plant_node'],
+                'controller': describe_controller(self.controller if self.mode != 'freerun'
+                                                  else None),
+                'disturbance_schedule': schedule}
 
     def disturbances(self):
         """How many disturbances the plant must have scheduled before it starts."""
@@ -432,6 +460,7 @@ class RunOutcome:
     domain: int = None
     run_id: str = None
     foreign_status: int = 0
+    commands: dict = None
 
     @property
     def succeeded(self):
@@ -458,7 +487,20 @@ class RunOutcome:
         return {'reason': self.reason, 'status': self.status, 'exit_codes': self.exit_codes,
                 'record': self.record, 'succeeded': self.succeeded, 'logs': self.log_dir,
                 'recovered': self.recovered, 'domain': self.domain, 'run_id': self.run_id,
-                'foreign_status': self.foreign_status}
+                'foreign_status': self.foreign_status, 'commands': self.commands}
+
+
+def _recorded_commands(bag):
+    """The command summary of a recorded run (RMS, peak, time at the limit per channel, as
+    ``analyze``), or None without a bag or with one that cannot be analyzed.
+    """
+    if bag is None:
+        return None
+    from ..bags.report import analyze_bag
+    try:
+        return analyze_bag(bag)['commands']
+    except InputError:
+        return None
 
 
 @contextlib.contextmanager
@@ -499,7 +541,7 @@ def run_graph(request, progress=None):
         overrides['recorder_node'] = {'output': os.path.abspath(request.record),
                                       'storage': request.storage, 'use_sim_time': True,
                                       'mode': request.mode, 'run_id': request.run_id,
-                                      'run_parameters': json.dumps(overrides['plant_node'])}
+                                      'run_parameters': json.dumps(request.recorded())}
         # larger Fast DDS shared-memory buffers for every node: a recorder starved of CPU
         # otherwise loses samples (measured: ~180 of 60001 steps in a 60 s run)
         from ..nodes.recorder_node import fastdds_environment
@@ -539,7 +581,7 @@ def run_graph(request, progress=None):
         if os.path.isfile(os.path.join(request.record, 'metadata.yaml')):
             bag = os.path.abspath(request.record)       # only a bag that was written
     outcome = RunOutcome(why, status, codes, bag, graph.log_dir, recovered, domain,
-                         request.run_id, foreign)
+                         request.run_id, foreign, _recorded_commands(bag))
     graph.cleanup(keep=not outcome.succeeded)
     if graph.own_logs and outcome.succeeded:
         outcome.log_dir = None

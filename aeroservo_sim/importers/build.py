@@ -147,12 +147,138 @@ def _clean_rigid(K, eigenvalues, tol=1e-6):
     return K
 
 
-def _lag_roots(k, count):
-    """Lag roots for Roger's fit when AEROLAG gives only their number: geometric from the
-    second tabulated k to the highest k / 2 (inside the fitted range, Tiffany & Adams 1988).
+@dataclass
+class RfaRequest:
+    """The rational approximation a deck asks for (``MINSTAT``, ``AEROLAG``, ``APCONST``).
+
+    Attributes
+    ----------
+    method : {'roger', 'minimum-state'}
+        ZAERO: ``MINSTAT`` with ITMAX (its third field) blank or 0 is Roger's method, ITMAX > 0 the
+        (modified) minimum-state method with that many iterations (the cropped-wing ASE
+        example's output says so for its two MINSTAT cards).
+    roots : ndarray
+        ``AEROLAG``'s roots, or ZAERO's default when R1 is blank or 0
+        (:func:`~aeroservo_sim.aero.rfa.zaero_lag_roots`).
+    constraints : Constraints or None
+        ``APCONST`` (MINSTAT's APCID), its indices moved from the deck's k list to the
+        fitted one (which adds k = 0 and the gap points); an exact point at the deck's first
+        k is taken at the added k = 0.
+    gust_constraints : Constraints or None
+        The gust column's where they differ (``free_terms``: the deck's zeros kept there).
+    iterations : int
+    source : str
+        What was read, for the report.
     """
-    kpos = k[k > 0]
-    return np.geomspace(max(kpos[0], kpos[-1] / 100.0), kpos[-1] / 2.0, count)
+
+    method: str
+    roots: np.ndarray
+    constraints: object
+    iterations: int
+    source: str
+    gust_constraints: object = None
+    gust_roots: np.ndarray = None
+
+    def describe(self):
+        cons = '' if self.constraints is None else f', {self.constraints.as_dict()}'
+        if self.gust_constraints is not None:
+            cons += f', gust column {self.gust_constraints.as_dict()}'
+        states = f'{self.roots.size} lags' + (' per mode' if self.method == 'roger' else '')
+        if self.gust_roots is not None:
+            states += f', {self.gust_roots.size} for the gust column'
+        return f'{self.method} ({states}{cons}; {self.source})'
+
+
+def _rfa_section(request):
+    """The model file's ``aerodynamics.rfa``: method, roots, constraints, iterations."""
+    out = {'method': request.method, 'lag_roots': [float(r) for r in request.roots]}
+    if request.constraints is not None:
+        out['constraints'] = request.constraints.as_dict()
+    if request.gust_constraints is not None:
+        out['gust_constraints'] = request.gust_constraints.as_dict()
+    if request.gust_roots is not None:
+        out['gust_lag_roots'] = [float(r) for r in request.gust_roots]
+    if request.method == 'minimum-state':
+        out['iterations'] = request.iterations
+    return out
+
+
+def rfa_request(deck, deck_path, k_deck, k_fit, method=None, lags=None, free_terms=False,
+                gust_lags=None):
+    """Read the deck's request for a rational approximation.
+
+    ``method`` overrides MINSTAT's; ``lags`` AEROLAG's count (with ZAERO's default roots);
+    ``free_terms`` frees A1 and A2 where APCONST holds them at zero (DA1, DA2 = -1);
+    ``gust_lags`` gives the gust column its own lag roots (Roger, ZAERO's default spacing).
+    """
+    from ..aero.rfa import Constraints, zaero_lag_roots
+    ms = deck.first('MINSTAT', required=False)
+    itmax = (ms.integer(3) or 0) if ms is not None else 0
+    lagid = ms.integer(2) if ms is not None else None
+    lag_cards = [c for c in deck.all('AEROLAG') if lagid is None or c.integer(1) == lagid]
+    lag = lag_cards[0] if lag_cards else None
+    if ms is not None and lagid is not None and lag is None:
+        raise BulkError(f'MINSTAT {ms.integer(1)} names AEROLAG {lagid}, which the deck does '
+                        'not have', deck_path, 'MINSTAT LAGID')
+    nlag = lag.integer(2, 4) if lag is not None else 4
+    given = [abs(v) for v in lag.reals(3)] if lag is not None else []
+    k_max = float(np.max(k_deck))
+    if lags is not None:
+        nlag, given = int(lags), []
+    if given and any(v > 0 for v in given):
+        if len(given) != nlag:
+            raise BulkError(f'AEROLAG {lag.integer(1)} gives {len(given)} roots for NLAG '
+                            f'{nlag}', deck_path, 'AEROLAG')
+        roots, how = np.array(given), 'AEROLAG roots'
+    else:
+        roots, how = zaero_lag_roots(k_max, nlag), "ZAERO's default roots 1.7 k_max (i/(n+1))^2"
+    constraints = gust_constraints = None
+    apcid = ms.integer(4) if ms is not None else None
+    if apcid:
+        hits = [c for c in deck.all('APCONST') if c.integer(1) == apcid]
+        if not hits:
+            raise BulkError(f'MINSTAT names APCONST {apcid}, which the deck does not have',
+                            deck_path, 'MINSTAT APCID')
+        ap = hits[0]
+        if (ap.integer(5, 1), ap.integer(6, 1)) != (1, 1):
+            raise BulkError('APCONST with more than one row or column partition is not '
+                            'supported', deck_path, f'APCONST {apcid} fields NRP, NCP')
+        das = []
+        for index in (2, 3, 4):
+            v = ap.integer(index, 0)
+            if v > 0:
+                if v > len(k_deck):
+                    raise BulkError(f'index {v} beyond the {len(k_deck)} reduced frequencies '
+                                    'of MKAEROZ', deck_path, f'APCONST {apcid} DA{index - 2}')
+                # the deck's first k stands for the steady forces where the fitted list has
+                # k = 0 (the importer adds it; ZAERO's lists here start at 0.02): matching at
+                # 0.02 gives the free plunge a spurious aerodynamic spring (an aperiodic root
+                # at the scan's first speed), matching at 0 keeps the statics exact
+                kv = 0.0 if (v == 1 and k_fit[0] == 0.0) else k_deck[v - 1]
+                v = int(np.argmin(abs(k_fit - kv))) + 1
+            das.append(v)
+        constraints = Constraints(*das)
+        if free_terms and any(v == -1 for v in das[1:]):
+            # Q_hh gets its damping and apparent-mass terms; the gust column keeps the deck's
+            gust_constraints = constraints
+            constraints = Constraints(das[0], *(0 if v == -1 else v for v in das[1:]))
+    chosen = method or ('minimum-state' if itmax > 0 else 'roger')
+    source = (f'MINSTAT {ms.integer(1)}, ITMAX {itmax or "blank"}' if ms is not None
+              else 'no MINSTAT') + f', AEROLAG {nlag}, {how}'
+    asked = [f'{method}' if method and method != ('minimum-state' if itmax > 0 else 'roger')
+             else '', f'{int(lags)} lags' if lags is not None else '',
+             'A1, A2 free' if free_terms else '']
+    if any(asked):
+        source += '; asked on the command line: ' + ', '.join(a for a in asked if a)
+    gust_roots = None
+    if gust_lags is not None:
+        if chosen != 'roger':
+            raise BulkError("--gust-lags is for Roger's method (the minimum-state method "
+                            'shares its lag states)', deck_path, 'MINSTAT')
+        gust_roots = zaero_lag_roots(k_max, int(gust_lags))
+        source += f'; gust column: {int(gust_lags)} lags'
+    return RfaRequest(chosen, roots, constraints, itmax or 100, source, gust_constraints,
+                      gust_roots)
 
 
 @dataclass
@@ -198,9 +324,18 @@ class _Aerodynamics:
     roots: np.ndarray       # Roger lag roots
     fit: object
     fit_g: object
+    k_deck: np.ndarray = None       # the deck's MKAEROZ list (with k = 0)
+    k_added: np.ndarray = None      # fitting frequencies added in its gaps (fill_gaps)
+    k_verify: np.ndarray = None     # the dense verification grid (verification_grid)
+    Qhh_verify: np.ndarray = None
+    Qhg_verify: np.ndarray = None
+    verification: dict = None       # 'Qhh', 'Qhg' -> FitReport on the dense grid
+    at_fitted: dict = None          # 'Qhh', 'Qhg' -> FitReport at the fitting frequencies
+    request: object = None          # the RfaRequest the fits follow
 
 
-def import_zaero(deck_path, progress=None, bending_only=()):
+def import_zaero(deck_path, progress=None, bending_only=(), gap_fill=True, rfa=None, lags=None,
+                 free_terms=False, gust_lags=None):
     """Read the deck and its files; compute the GAFs; return the model and its arrays.
 
     The stages, each a function: read the deck and its files (:func:`_read_sources`), the
@@ -217,6 +352,21 @@ def import_zaero(deck_path, progress=None, bending_only=()):
     bending_only : iterable of str
         Labels of CAERO7 macroelements whose beam spline transfers bending only (no twist):
         see the README on the strut of the strut-braced wing.
+    gap_fill : bool
+        Add fitting frequencies where the deck's k list leaves a gap
+        (:func:`~aeroservo_sim.aero.verification.fill_gaps`: consecutive positive k with a
+        ratio above 2.5 get geometric points so that no ratio exceeds 2); False keeps the
+        deck's list only. Either way the fits are verified on a dense grid (the report's
+        ``fit_verification``, with a warning per fit worse than 5 %).
+    rfa : {'roger', 'minimum-state'}, optional
+        The rational approximation; default the deck's (:func:`rfa_request`).
+    lags : int, optional
+        Lag roots (Roger: per mode; minimum-state: in all), ZAERO's default spacing; default
+        AEROLAG's.
+    free_terms : bool
+        Fit A1 and A2 of Q_hh where the deck's APCONST holds them at zero.
+    gust_lags : int, optional
+        Roger: lag roots of the gust column's own (default AEROLAG's, shared with Q_hh).
 
     Returns
     -------
@@ -232,7 +382,8 @@ def import_zaero(deck_path, progress=None, bending_only=()):
     t1 = time.perf_counter()
     st = _structure(src, deck_path)
     timings['structure_s'] = time.perf_counter() - t1
-    aero = _aerodynamics(src, deck_path, bending_only, say, timings)
+    aero = _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill,
+                         (rfa, lags, free_terms, gust_lags))
     sections = _sections(src, st)
     arrays = _arrays(src, st, aero, sections, deck_path)
     model = _model(deck_path, src, st, aero, sections)
@@ -344,11 +495,17 @@ def _switches(table, deck_path):
     return (sw_rows[0], sw_cols[0]), cell_system
 
 
-def _aerodynamics(src, deck_path, bending_only, say, timings):
+def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
+                  rfa=(None, None, False, None)):
     """Stage 3: the doublet-lattice AIC of the CAERO7 boxes at the MKAEROZ Mach number and
-    reduced frequencies (plus k = 0), the splines, Q_hh(ik), the gust column Q_hG(ik) and
-    their Roger fit (lag roots of ``AEROLAG``). Adds ``dlm_s``, ``spline_s``, ``gaf_s`` and
-    ``rfa_s`` to ``timings``.
+    reduced frequencies (plus k = 0, plus the points :func:`~aeroservo_sim.aero.verification.
+    fill_gaps` adds in the list's gaps unless ``gap_fill`` is False), the splines, Q_hh(ik),
+    the gust column Q_hG(ik) and their Roger fit (lag roots of ``AEROLAG``); the same forces
+    on a dense grid of ``VERIFY_COUNT`` reduced frequencies over the deck's range, and
+    both fits verified against them (:func:`~aeroservo_sim.aero.verification.verify_fit`).
+    One AIC computation covers both grids (the geometry once, :func:`~aeroservo_sim.aero.dlm.
+    aic`). Adds ``dlm_s``, ``spline_s``, ``gaf_s``, ``rfa_s`` and ``verify_s`` to
+    ``timings``.
 
     References
     ----------
@@ -359,7 +516,8 @@ def _aerodynamics(src, deck_path, bending_only, say, timings):
     """
     from ..aero.dlm import aic, boxes_from_macroelements
     from ..aero.gaf import generalized_forces, gust_column
-    from ..aero.rfa import roger_fit
+    from ..aero.fits import fit_forces
+    from ..aero.verification import fill_gaps, verification_grid, verify_fit
     deck, phi, lam = src.deck, src.phi, src.f06.eigenvalues
     nm = phi.shape[1]
     say('dlm')
@@ -373,9 +531,13 @@ def _aerodynamics(src, deck_path, bending_only, say, timings):
     if aeroz.text(2, 'YES') != 'YES':
         raise BulkError('only XZSYM = YES (symmetric half model) is supported', deck_path,
                         'AEROZ field 3')
-    k = np.concatenate([[0.0], kz]) if kz[0] > 0 else kz
+    k_deck = np.concatenate([[0.0], kz]) if kz[0] > 0 else kz
+    k, k_added = fill_gaps(k_deck) if gap_fill else (k_deck, np.zeros(0))
+    k_verify = verification_grid(k_deck, VERIFY_COUNT)
+    # one AIC for the fitting and the verification frequencies (shared ones computed once)
+    k_all, where = np.unique(np.concatenate([k, k_verify]), return_inverse=True)
     boxes = boxes_from_macroelements(deck.macroelements)
-    Qjj = aic(boxes, mach, k, b, symmetric=True)
+    Qjj = aic(boxes, mach, k_all, b, symmetric=True)
     timings['dlm_s'] = time.perf_counter() - t2
     say('spline')
     t3 = time.perf_counter()
@@ -385,19 +547,49 @@ def _aerodynamics(src, deck_path, bending_only, say, timings):
     # rigid translations (the SUPORT plunge): zero eigenvalue, no rotation at any grid
     translations = [i for i in range(nm) if lam[i] == 0.0 and np.max(np.abs(
         phi.reshape(-1, 6, nm)[:, 3:, i])) < 1e-9 * np.max(np.abs(phi[:, i]))]
-    Qhh = generalized_forces(Qjj, k, b, boxes, H_load, H_col, D_col, phi,
-                             translations=translations)
-    Qhg = gust_column(Qjj, k, b, boxes, H_load, phi, x0=0.0)
+    Qhh_all = generalized_forces(Qjj, k_all, b, boxes, H_load, H_col, D_col, phi,
+                                 translations=translations)
+    Qhg_all = gust_column(Qjj, k_all, b, boxes, H_load, phi, x0=0.0)
+    fitted, verify = where[:k.size], where[k.size:]
+    Qhh, Qhg = Qhh_all[fitted], Qhg_all[fitted]
     timings['gaf_s'] = time.perf_counter() - t4
     t5 = time.perf_counter()
-    lag_card = deck.first('AEROLAG', required=False)
-    nlag = lag_card.integer(2, 4) if lag_card is not None else 4
-    given = [abs(v) for v in lag_card.reals(3)] if lag_card is not None else []
-    roots = np.array(given) if given else _lag_roots(k, nlag)
-    fit = roger_fit(k, Qhh, roots)
-    fit_g = roger_fit(k, Qhg, roots)
+    request = rfa_request(deck, deck_path, kz, k, *rfa)
+    roots = request.roots
+    fit, fit_g = fit_forces(k, Qhh, Qhg, roots, request.method, request.constraints,
+                            request.iterations, request.gust_constraints, request.gust_roots)
     timings['rfa_s'] = time.perf_counter() - t5
-    return _Aerodynamics(mach, k, b, boxes, Qhh, Qhg, roots, fit, fit_g)
+    t6 = time.perf_counter()
+    Qhh_verify, Qhg_verify = Qhh_all[verify], Qhg_all[verify]
+    verification = {'Qhh': verify_fit(fit, k_verify, Qhh_verify, name='Q_hh'),
+                    'Qhg': verify_fit(fit_g, k_verify, Qhg_verify, name='Q_hG (gust)')}
+    at_fitted = {'Qhh': verify_fit(fit, k, Qhh, name='Q_hh'),
+                 'Qhg': verify_fit(fit_g, k, Qhg, name='Q_hG (gust)')}
+    timings['verify_s'] = time.perf_counter() - t6
+    return _Aerodynamics(mach, k, b, boxes, Qhh, Qhg, roots, fit, fit_g, k_deck, k_added,
+                         k_verify, Qhh_verify, Qhg_verify, verification, at_fitted, request)
+
+
+#: Reduced frequencies of the dense verification grid (geometric over the deck's range).
+VERIFY_COUNT = 40
+
+
+def _fit_report(aero):
+    """The verification of the fits (the model file's ``aerodynamics.fit_report`` and the
+    import report's ``fit_verification``): the gap fill, per fit its dense-grid figures and
+    its worst per-k error at the fitting frequencies, and the warnings.
+    """
+    from ..aero.verification import GAP_MAX_RATIO, GAP_TRIGGER
+    out = {'gap_fill': {'rule': f'consecutive positive k with ratio > {GAP_TRIGGER} get '
+                                f'geometric points, no ratio above {GAP_MAX_RATIO}',
+                        'deck_k': [float(x) for x in aero.k_deck],
+                        'added_k': [float(x) for x in aero.k_added]}}
+    for key, rep in aero.verification.items():
+        d = rep.as_dict(per_k=False)
+        d['worst_norm_error_at_fitted_k'] = aero.at_fitted[key].worst
+        out[key] = d
+    out['warnings'] = [r.warning() for r in aero.verification.values() if not r.ok]
+    return out
 
 
 def _spline_operators(src, deck_path, boxes, bending_only):
@@ -477,6 +669,8 @@ def _arrays(src, st, aero, sections, deck_path):
     units, nm = src.units, src.phi.shape[1]
     k, boxes = aero.k, aero.boxes
     arrays = {'k': k, 'Qhh': units.gaf_si(aero.Qhh), 'Qhg': units.gaf_si(aero.Qhg),
+              'k_verify': aero.k_verify, 'Qhh_verify': units.gaf_si(aero.Qhh_verify),
+              'Qhg_verify': units.gaf_si(aero.Qhg_verify),
               'M': units.generalized_si(np.eye(nm)),
               'phi': src.phi, 'box_area': boxes.area, 'box_load': boxes.load,
               'box_normal': boxes.normal}
@@ -507,14 +701,15 @@ def _model(deck_path, src, st, aero, sections):
         'name': os.path.splitext(os.path.basename(deck_path))[0],
         'description': f'Imported from {os.path.basename(deck_path)} (ZAERO NLFLTR) by '
                        f'aeroservo-sim import-zaero: {nm} modes of {fem_file}, doublet-lattice '
-                       f'GAFs at M = {aero.mach}, {len(aero.roots)} Roger lags. SI units.',
+                       f'GAFs at M = {aero.mach}, {aero.request.describe()}. SI units.',
         'coordinates': [{'name': n, 'unit': '-', 'description':
                          f'mode {i + 1} of {fem_file} ({freqs[i]:.3f} Hz), unit modal mass '
                          f'in {units.mass}-{units.length}'} for i, n in enumerate(names)],
         'structure': {'M': _ref('M'), 'K': _ref(_stiffness_name(st.cell_system[(0, 0)]))},
         'aerodynamics': {'type': 'tabulated', 'file': _NPZ,
                          'reference_length': float(units.length_si(aero.b)), 'gust': True,
-                         'rfa': {'lag_roots': [float(r) for r in aero.roots]}},
+                         'rfa': _rfa_section(aero.request),
+                         'verification': _NPZ, 'fit_report': _fit_report(aero)},
         'flight': {'density': sections['density'],
                    # the deck's flight speed: the airspeed of a run unless one is given
                    'speed': speed,
@@ -553,8 +748,12 @@ def _report(deck_path, src, st, aero, sections, bending_only):
         'k': aero.k.tolist(),
         'reference_length_m': float(units.length_si(aero.b)),
         'lag_roots': [float(r) for r in aero.roots],
+        'rfa': aero.request.describe(),
+        'lag_states': int(aero.fit.n_lag_states + aero.fit_g.n_lag_states
+                          if aero.request.method == 'roger' else aero.roots.size),
         'rfa_max_element_error': float(aero.fit.element_error.max()),
         'rfa_gust_max_element_error': float(aero.fit_g.element_error.max()),
+        'fit_verification': _fit_report(aero),
         'regions': {_REGION_NAMES[c]: f'NLSYSM {sid} ({st.nlsysm[sid]})'
                     for c, sid in st.cell_system.items()},
         'breakpoints_N': [float(x) for x in _breakpoints(st, units)],

@@ -11,7 +11,8 @@ states, 2.7 kB; the strut-braced wing: 15 coordinates, 4 regions, 158 states, 6 
 __all__ = ['MIB', 'MODEL_FILE_BYTES', 'CONTROLLER_FILE_BYTES', 'PARAMETER_FILE_BYTES',
            'TABLE_FILE_BYTES', 'ARRAY_BYTES', 'BAG_METADATA_BYTES', 'YAML_NODES', 'YAML_DEPTH',
            'INT_DIGITS', 'EXPRESSION_CHARS', 'EXPRESSION_DEPTH', 'NAME_CHARS', 'COORDINATES',
-           'REGIONS', 'LAG_ROOTS', 'REDUCED_FREQUENCIES', 'SPEEDS', 'FLUTTER_SCAN_POINTS',
+           'REGIONS', 'LAG_ROOTS', 'RFA_ITERATIONS', 'REDUCED_FREQUENCIES', 'SPEEDS',
+           'FLUTTER_SCAN_POINTS',
            'DATABASE_BYTES_PER_SPEED', 'CACHE_SPEEDS', 'CACHE_BYTES', 'DELAY_STEPS', 'STEPS',
            'RESULT_BYTES', 'MIN_DT', 'MAX_DT', 'MAX_SPEED', 'SCAN_POINTS', 'ANALYSIS_DELAY']
 
@@ -62,6 +63,9 @@ REGIONS = 1000
 #: Roger lag roots: 4 to 8 are usual; each adds n states.
 LAG_ROOTS = 32
 #: Reduced frequencies of a table or of ``rfa.n_k``: a Roger fit uses 10 to 100.
+#: D-E / E-D iterations of one minimum-state fit: each costs about 30 ms on a 15-mode model;
+#: ZAERO's examples ask for 100.
+RFA_ITERATIONS = 1000
 REDUCED_FREQUENCIES = 1000
 #: Airspeeds listed in ``flight.speeds`` (built in advance): as many as the in-memory cache
 #: of the run-time database holds (:data:`CACHE_SPEEDS`).

@@ -28,6 +28,10 @@ duplicate keys, at most 16 MB) describes, in SI units:
     with ``file`` (.npz, .mat or .yaml holding ``k``, ``Qhh`` and optionally ``Qhg``) and
     ``reference_length``. ``gust: true`` adds the gust column. ``rfa`` sets ``lag_roots``,
     ``k_max`` and ``n_k`` (Theodorsen only). ``type: none`` for a structure in vacuum.
+    Optional (tabulated): ``verification``, a table file with ``k_verify``, ``Qhh_verify``
+    (and ``Qhg_verify``) on a dense grid, against which the fits are verified at load time
+    (:func:`aeroservo_sim.aero.verification.verify_fit`; not part of the content hash: it
+    does not change the dynamics); ``fit_report``, the importer's verification (kept as is).
 ``flight``
     ``density`` [kg/m^3]; ``speed`` [m/s], the airspeed of a run unless one is given (the
     plant node's and ``aeroservo-sim run``'s default); ``speeds`` [m/s], the airspeeds whose
@@ -248,6 +252,7 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
     initial = _initial(r, raw.get('initial') or {}, names)
     aero, aero_bytes = _aerodynamics(r, raw.get('aerodynamics') or {'type': 'none'}, names,
                                      base_dir)
+    _verification(r, raw.get('aerodynamics') or {}, aero, names, base_dir)
     inputs = _inputs(r, raw.get('inputs') or [], names)
     scheme = raw.get('scheme', 'switch')
     if scheme not in ('switch', 'interpolate'):
@@ -455,8 +460,7 @@ def _limits(r, lraw, names):
 
 def _check_database_size(r, n, aero, inputs, outputs, regions):
     """Refuse a model whose run-time database of one airspeed would not fit in memory."""
-    lags = aero.lag_roots.size
-    states = n * (2 + lags) + (lags if aero.has_gust else 0)
+    states = 2 * n + aero.n_lag_states
     n_in = len(inputs) + (3 if aero.has_gust else 0)
     per_region = 2 * states * (states + n_in + 1) + len(outputs) * (states + n_in + 1)
     nbytes = 8 * len(regions) * per_region
@@ -582,15 +586,18 @@ def _aerodynamics(r, a, names, base_dir):
     table_bytes : bytes
         The table file's content (part of the content hash; empty without a file).
     """
-    from ..aero.rfa import default_lag_roots, roger_fit
+    from ..aero.fits import fit_forces
+    from ..aero.rfa import default_lag_roots
     r.mapping(a, 'aerodynamics', allowed={'type', 'semichord', 'elastic_axis', 'hinge', 'dofs',
-                                          'gust', 'rfa', 'file', 'reference_length'})
+                                          'gust', 'rfa', 'file', 'reference_length',
+                                          'verification', 'fit_report'})
     kind = a.get('type', 'none')
     if kind == 'none':
         return Aerodynamics('none', 1.0), b''
     gust = bool(a.get('gust', False))
     rfa_cfg = r.mapping(a.get('rfa') or {}, 'aerodynamics.rfa',
-                        allowed={'lag_roots', 'k_max', 'n_k'})
+                        allowed={'lag_roots', 'k_max', 'n_k', 'method', 'constraints',
+                                 'gust_constraints', 'gust_lag_roots', 'iterations'})
     extra = b''
     if kind == 'theodorsen':
         k, Q, Qg, ref, k_max = _theodorsen_table(r, a, rfa_cfg, names)
@@ -606,15 +613,93 @@ def _aerodynamics(r, a, names, base_dir):
         roots = r.vector(roots, 'aerodynamics.rfa.lag_roots')
     else:
         roots = default_lag_roots(k_max)
-    try:
-        rfa = roger_fit(k, Q, roots)
-        rfa_g = roger_fit(k, Qg, roots) if (gust and Qg is not None) else None
-    except ValueError as exc:
-        r.fail('aerodynamics.rfa', str(exc))
     if gust and Qg is None:
         r.fail('aerodynamics.gust', 'gust: true needs a gust column Qhg in the table')
-    return Aerodynamics(kind, ref, rfa, rfa_g, k, Q, Qg,
-                        {'lag_roots': list(map(float, roots)), 'k_max': float(k_max)}), extra
+    method, constraints, gust_constraints, iterations = _rfa_choice(r, rfa_cfg)
+    gust_roots = None
+    if 'gust_lag_roots' in rfa_cfg:
+        gust_roots = rfa_cfg['gust_lag_roots']
+        if isinstance(gust_roots, list) and len(gust_roots) > limits.LAG_ROOTS:
+            r.fail('aerodynamics.rfa.gust_lag_roots', f'has {len(gust_roots)} lag roots; at most '
+                                                      f'{limits.LAG_ROOTS}')
+        gust_roots = r.vector(gust_roots, 'aerodynamics.rfa.gust_lag_roots')
+    try:
+        rfa, rfa_g = fit_forces(k, Q, Qg if gust else None, roots, method, constraints,
+                                iterations, gust_constraints, gust_roots)
+    except ValueError as exc:
+        r.fail('aerodynamics.rfa', str(exc))
+    settings = {'lag_roots': list(map(float, roots)), 'k_max': float(k_max), 'method': method}
+    if constraints is not None:
+        settings['constraints'] = constraints.as_dict()
+    if gust_constraints is not None:
+        settings['gust_constraints'] = gust_constraints.as_dict()
+    if gust_roots is not None:
+        settings['gust_lag_roots'] = list(map(float, gust_roots))
+    return Aerodynamics(kind, ref, rfa, rfa_g, k, Q, Qg, settings, method), extra
+
+
+def _rfa_choice(r, cfg):
+    """``rfa.method`` (default ``roger``), ``rfa.constraints`` (``{da0, da1, da2}``, as
+    ZAERO's APCONST: -1 zero, 0 free, m > 0 exact at the m-th k), ``rfa.gust_constraints``
+    (the gust column's, where they differ) and ``rfa.iterations`` (the minimum-state
+    method's D-E / E-D iterations, default 100).
+    """
+    from ..aero.fits import RFA_METHODS
+    from ..aero.rfa import Constraints
+    method = cfg.get('method', 'roger')
+    if method not in RFA_METHODS:
+        r.fail('aerodynamics.rfa.method', f'must be one of {list(RFA_METHODS)}, got {method!r}')
+    constraints = _constraints(r, cfg, 'constraints', Constraints)
+    gust_constraints = _constraints(r, cfg, 'gust_constraints', Constraints)
+    iterations = r.number(cfg.get('iterations', 100), 'aerodynamics.rfa.iterations',
+                          positive=True)
+    if iterations != int(iterations) or iterations > limits.RFA_ITERATIONS:
+        r.fail('aerodynamics.rfa.iterations', f'must be a whole number from 1 to '
+                                              f'{limits.RFA_ITERATIONS}, got {iterations:g}')
+    return method, constraints, gust_constraints, int(iterations)
+
+
+def _constraints(r, cfg, key, Constraints):
+    """``rfa.constraints`` or ``rfa.gust_constraints``: ``{da0, da1, da2}`` or None."""
+    if key not in cfg:
+        return None
+    c = r.mapping(cfg[key], f'aerodynamics.rfa.{key}', allowed={'da0', 'da1', 'da2'})
+    vals = {}
+    for name, v in c.items():
+        v = r.number(v, f'aerodynamics.rfa.{key}.{name}')
+        if v != int(v) or not -1 <= v <= limits.REDUCED_FREQUENCIES:
+            r.fail(f'aerodynamics.rfa.{key}.{name}', 'must be -1 (zero), 0 (free) or the index '
+                                                   f'of a k, got {v:g}')
+        vals[name] = int(v)
+    return Constraints(**vals)
+
+
+def _verification(r, a, aero, names, base_dir):
+    """``aerodynamics.verification`` and ``fit_report``: the dense table (``k_verify``,
+    ``Qhh_verify``, ``Qhg_verify``) on ``aero`` and the fits this model built verified
+    against it (the warnings reflect the model as loaded); the stored report kept as
+    metadata.
+    """
+    from ..aero.verification import verify_fit
+    if 'fit_report' in a:
+        aero.fit_report = dict(r.mapping(a['fit_report'], 'aerodynamics.fit_report'))
+    if 'verification' not in a:
+        return
+    if aero.kind != 'tabulated':
+        r.fail('aerodynamics.verification', 'needs type: tabulated')
+    path = os.path.join(base_dir, r.text(a['verification'], 'aerodynamics.verification'))
+    try:
+        k, Q, Qg, _ = _read_gaf_table(path, len(names),
+                                      ('k_verify', 'Qhh_verify', 'Qhg_verify'))
+    except ModelError as exc:
+        r.fail('aerodynamics.verification', str(exc))
+    aero.verify_k, aero.verify_Q, aero.verify_Qg = k, Q, Qg
+    try:
+        aero.verification['Qhh'] = verify_fit(aero.rfa, k, Q, name='Q_hh')
+        if aero.rfa_gust is not None and Qg is not None:
+            aero.verification['Qhg'] = verify_fit(aero.rfa_gust, k, Qg, name='Q_hG (gust)')
+    except ValueError as exc:
+        r.fail('aerodynamics.verification', str(exc))
 
 
 def _theodorsen_table(r, a, rfa_cfg, names):
@@ -687,8 +772,9 @@ def _tabulated_table(r, a, names, base_dir):
     return k, Q, Qg, ref, float(k[-1]), extra
 
 
-def _read_gaf_table(path, n):
-    """Read a tabulated GAF file: .npz / .mat (keys k, Qhh, Qhg) or .yaml (real/imag lists).
+def _read_gaf_table(path, n, names=('k', 'Qhh', 'Qhg')):
+    """Read a tabulated GAF file: .npz / .mat (keys k, Qhh, Qhg) or .yaml (real/imag lists);
+    ``names`` other keys for the three (the verification table's ``k_verify`` ...).
 
     Every array is checked before it is used: numbers (not text, records or a MATLAB cell
     array), finite, ``k`` a non-empty vector of at most ``REDUCED_FREQUENCIES`` values,
@@ -699,39 +785,45 @@ def _read_gaf_table(path, n):
         raise ModelError(f'unknown table format {ext!r}; use .npz, .mat or .yaml', path)
     blob = safeyaml.read_bytes(path, limits.TABLE_FILE_BYTES, ModelError, 'aerodynamic table')
     keys = ('k', 'Qhh', 'Qhg')
+    label = dict(zip(keys, names))                # our name -> the file's
     if ext == '.npz':
         z = open_npz(blob, path, ModelError)
         with z:
-            data = {key: npz_array(z, key, path, ModelError, kinds='fiuc')
-                    for key in keys if key in z.files}
+            data = {key: npz_array(z, label[key], path, ModelError, kinds='fiuc')
+                    for key in keys if label[key] in z.files}
     elif ext == '.mat':
-        data = mat_arrays(blob, keys, path, ModelError)
+        found = mat_arrays(blob, tuple(names), path, ModelError)
+        data = {key: found[label[key]] for key in keys if label[key] in found}
+    elif tuple(names) != keys:
+        raise ModelError(f'a table of {", ".join(names)} must be .npz or .mat', path)
     else:
         data = _yaml_table(blob, path)
     for key in ('k', 'Qhh'):
         if key not in data:
-            raise ModelError(f'missing array {key!r}', path, key)
+            raise ModelError(f'missing array {label[key]!r}', path, label[key])
     for key, arr in data.items():
         arr = np.asarray(arr)
         if arr.dtype.kind not in ('fiu' if key == 'k' else 'fiuc'):
             raise ModelError(f'holds {dtype_kind_name(arr.dtype)}; expected '
-                             f'{"real" if key == "k" else "real or complex"} numbers', path, key)
+                             f'{"real" if key == "k" else "real or complex"} numbers', path,
+                             label[key])
         data[key] = arr
     k = data['k']
     if k.ndim > 2 or (k.ndim == 2 and 1 not in k.shape):
         raise ModelError(f'must be a vector of reduced frequencies, got shape {k.shape}', path,
-                         'k')
+                         label['k'])
     k = k.astype(float).ravel()
     if k.size == 0:
-        raise ModelError('is empty: the table needs reduced frequencies', path, 'k')
+        raise ModelError('is empty: the table needs reduced frequencies', path, label['k'])
     if k.size > limits.REDUCED_FREQUENCIES:
         raise ModelError(f'has {k.size} reduced frequencies; at most '
-                         f'{limits.REDUCED_FREQUENCIES}', path, 'k')
-    Q = _table_shape(data['Qhh'], (k.size, n, n), path, 'Qhh')
-    Qg = _table_shape(data['Qhg'], (k.size, n, 1), path, 'Qhg') if 'Qhg' in data else None
+                         f'{limits.REDUCED_FREQUENCIES}', path, label['k'])
+    Q = _table_shape(data['Qhh'], (k.size, n, n), path, label['Qhh'])
+    Qg = (_table_shape(data['Qhg'], (k.size, n, 1), path, label['Qhg']) if 'Qhg' in data
+          else None)
     for key, arr in (('k', k), ('Qhh', Q), ('Qhg', Qg)):
         if arr is not None and not np.all(np.isfinite(arr)):
-            raise ModelError('contains NaN or Inf', path, key)
+            raise ModelError('contains NaN or Inf', path, label[key])
     return k, Q, Qg, blob
 
 

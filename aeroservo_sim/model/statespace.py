@@ -48,14 +48,11 @@ class ContinuousSystem:
 
 
 def state_names(model):
-    """Names of the states, in order (coordinates, rates, lag states, gust lag states)."""
+    """Names of the states, in order (coordinates, rates, aerodynamic lag states: Roger's
+    per root and coordinate then per root for the gust, or the minimum-state's ``lag{a}``).
+    """
     names = list(model.coordinate_names)
-    out = names + [f'{q}_dot' for q in names]
-    for j in range(model.aero.lag_roots.size):
-        out += [f'lag{j}_{q}' for q in names]
-    if model.aero.has_gust:
-        out += [f'lag{j}_gust' for j in range(model.aero.lag_roots.size)]
-    return out
+    return names + [f'{q}_dot' for q in names] + model.aero.lag_state_names(names)
 
 
 def input_names(model):
@@ -78,17 +75,18 @@ def parameter_rows(model):
 
 
 def _aero_terms(model, speed):
+    """The polynomial terms of Q_hh as forces: ``(q A0, q (b/U) A1, q (b/U)^2 A2, q)``
+    (zeros and None without aerodynamics).
+    """
     n = model.n
     aero = model.aero
-    nl = aero.lag_roots.size
     if aero.rfa is None:
         zero = np.zeros((n, n))
-        return zero, zero, zero, np.zeros((0, n, n)), None
+        return zero, zero, zero, None
     q = 0.5 * model.density * speed ** 2
     b = aero.reference_length
-    A = aero.rfa.A
-    lag = q * A[3:3 + nl]
-    return q * A[0], q * (b / speed) * A[1], q * (b / speed) ** 2 * A[2], lag, q
+    A = aero.rational_form()[0]
+    return q * A[0], q * (b / speed) * A[1], q * (b / speed) ** 2 * A[2], q
 
 
 def aeroelastic_system(model, speed, region):
@@ -112,51 +110,48 @@ def aeroelastic_system(model, speed, region):
     reg = model.regions[ridx]
     n = model.n
     aero = model.aero
-    roots = aero.lag_roots
-    nl = roots.size
     gust = aero.has_gust
     b = aero.reference_length
-    Qs, Qd, Qm, Qlag, q = _aero_terms(model, speed)
+    Qs, Qd, Qm, q = _aero_terms(model, speed)
+    if aero.rfa is not None:
+        _, G, roots, Dlag, E_h, E_g = aero.rational_form()
+    else:
+        roots, Dlag, E_h, E_g = np.zeros(0), np.zeros((n, 0)), np.zeros((0, n)), None
+    na = roots.size
     Mbar = reg.M - Qm
     Bbar = reg.B - Qd
     Kbar = reg.K - Qs
     Minv = np.linalg.inv(Mbar)
-    ns = 2 * n + nl * n + (nl if gust else 0)
+    ns = 2 * n + na
     nf = len(model.inputs)
     nu = nf + (3 if gust else 0)
     A = np.zeros((ns, ns))
     Bm = np.zeros((ns, nu))
     c = np.zeros(ns)
     A[:n, n:2 * n] = np.eye(n)
-    # accelerations: Minv (-Kbar xi - Bbar xi' + sum lag + gust + forces + offset)
+    # accelerations: Minv (-Kbar xi - Bbar xi' + q D x_a + gust + forces + offset)
     acc = np.zeros((n, ns))
     acc[:, :n] = -Minv @ Kbar
     acc[:, n:2 * n] = -Minv @ Bbar
-    for j in range(nl):
-        acc[:, 2 * n + j * n:2 * n + (j + 1) * n] = Minv @ Qlag[j]
+    if na:
+        acc[:, 2 * n:] = Minv @ (q * Dlag)
     acc_u = np.zeros((n, nu))
     for i, inp in enumerate(model.inputs):
         acc_u[:, i] = Minv @ inp.force
     if gust:
-        G = aero.rfa_gust.A[:, :, 0]           # (3 + nl, n)
         gq = q / speed                          # force per unit w_g (m/s)
         acc_u[:, nf] = Minv @ (gq * G[0])
         acc_u[:, nf + 1] = Minv @ (gq * (b / speed) * G[1])
         acc_u[:, nf + 2] = Minv @ (gq * (b / speed) ** 2 * G[2])
-        g0 = 2 * n + nl * n
-        for j in range(nl):
-            acc[:, g0 + j] = Minv @ (q * G[3 + j])
     A[n:2 * n] = acc
     Bm[n:2 * n] = acc_u
     c[n:2 * n] = Minv @ reg.offset_force
-    for j in range(nl):
-        rows = slice(2 * n + j * n, 2 * n + (j + 1) * n)
-        A[rows, n:2 * n] = np.eye(n)
-        A[rows, rows] = -roots[j] * speed / b * np.eye(n)
-        if gust:
-            g = 2 * n + nl * n + j
-            A[g, g] = -roots[j] * speed / b
-            Bm[g, nf + 1] = 1.0 / speed
+    # lag states: x_a' = -(U/b) gamma x_a + E_h xi' + E_g w_g' / U
+    lags = slice(2 * n, ns)
+    A[lags, n:2 * n] = E_h
+    A[lags, lags] = np.diag(-roots * speed / b)
+    if gust:
+        Bm[lags, nf + 1] = E_g / speed
     C, D, y0 = _outputs(model, reg, acc, acc_u, Minv @ reg.offset_force, ns, nu)
     return ContinuousSystem(A, Bm, c, C, D, y0, parameter_rows(model), state_names(model),
                             input_names(model), [o.name for o in model.outputs], float(speed),

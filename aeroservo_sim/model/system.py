@@ -121,20 +121,33 @@ class Output:
 
 @dataclass
 class Aerodynamics:
-    """Aerodynamic model after the Roger fit (``rfa`` is None for ``type: none``).
+    """Aerodynamic model after its rational fit (``rfa`` is None for ``type: none``).
 
     Attributes
     ----------
     kind : {'theodorsen', 'tabulated', 'none'}
     reference_length : float
         b [m] of the reduced frequency k = omega b / U.
-    rfa, rfa_gust : RogerFit or None
-        Roger's rational function approximation of Q_hh(ik) and of the gust column Q_hG(ik)
-        (:func:`aeroservo_sim.aero.rfa.roger_fit`); ``rfa_gust`` None without a gust input.
+    rfa, rfa_gust : fit or None
+        The rational function approximation of Q_hh(ik) and of the gust column Q_hG(ik)
+        (:func:`aeroservo_sim.aero.rfa.roger_fit`, or for ``method`` ``minimum-state`` the
+        two :class:`~aeroservo_sim.aero.minstate.ColumnView` of one fit of both); ``rfa_gust``
+        None without a gust input.
     table_k, table_Q, table_Qg : ndarray or None
         The tabulated reduced frequencies and forces the fit was made to.
     settings : dict
         ``lag_roots`` and ``k_max`` as used.
+    method : {'roger', 'minimum-state'}
+        The rational approximation (:mod:`aeroservo_sim.aero.rfa`,
+        :mod:`aeroservo_sim.aero.minstate`).
+    verify_k, verify_Q, verify_Qg : ndarray or None
+        The dense verification table of ``aerodynamics.verification`` (forces the fit was
+        not made to), if the model file has one.
+    fit_report : dict
+        ``aerodynamics.fit_report`` as the file stores it (the importer's verification).
+    verification : dict
+        ``'Qhh'`` / ``'Qhg'`` -> :class:`~aeroservo_sim.aero.verification.FitReport` of the
+        fits this model built, against the verification table, computed at load time.
     """
 
     kind: str
@@ -145,6 +158,21 @@ class Aerodynamics:
     table_Q: np.ndarray = None
     table_Qg: np.ndarray = None
     settings: dict = field(default_factory=dict)
+    method: str = 'roger'
+    verify_k: np.ndarray = None
+    verify_Q: np.ndarray = None
+    verify_Qg: np.ndarray = None
+    fit_report: dict = field(default_factory=dict)
+    verification: dict = field(default_factory=dict)
+
+    @property
+    def fit_warnings(self):
+        """One line per fit worse than its threshold on the verification grid: from the
+        load-time verification if the model has a verification table, else the file's.
+        """
+        if self.verification:
+            return [r.warning() for r in self.verification.values() if not r.ok]
+        return list(self.fit_report.get('warnings') or [])
 
     @property
     def lag_roots(self):
@@ -155,6 +183,61 @@ class Aerodynamics:
     def has_gust(self):
         """Whether the model has the gust input."""
         return self.rfa_gust is not None
+
+    def rational_form(self):
+        """The fit in state-space form, Roger's and the minimum-state alike.
+
+        Returns
+        -------
+        A_hh : ndarray (3, n, n)
+            A0, A1, A2 of Q_hh.
+        A_hg : ndarray (3, n) or None
+            Those of the gust column.
+        roots : ndarray (n_a,)
+            The lag root of each aerodynamic lag state.
+        D : ndarray (n, n_a)
+            ``Q(p) = A0 + A1 p + A2 p^2 + D (p I - R)^-1 [E_h  E_g] p``, ``R = -diag(roots)``.
+        E_h : ndarray (n_a, n)
+        E_g : ndarray (n_a,) or None
+        """
+        if self.method == 'minimum-state':
+            whole = self.rfa.fit
+            n = self.rfa.terms.shape[2]
+            roots, D, E = whole.lag_form()
+            gust = self.has_gust
+            return (whole.A[:, :, :n], whole.A[:, :, n] if gust else None, roots, D,
+                    E[:, :n], E[:, n] if gust else None)
+        rh, Dh, Eh = self.rfa.lag_form()
+        n = Dh.shape[0]
+        if not self.has_gust:
+            return self.rfa.terms, None, rh, Dh, Eh, None
+        rg, Dg, Eg = self.rfa_gust.lag_form()
+        E_h = np.concatenate([Eh, np.zeros((rg.size, n))])
+        E_g = np.concatenate([np.zeros(rh.size), Eg[:, 0]])
+        return (self.rfa.terms, self.rfa_gust.terms[:, :, 0], np.concatenate([rh, rg]),
+                np.concatenate([Dh, Dg], axis=1), E_h, E_g)
+
+    @property
+    def n_lag_states(self):
+        """Aerodynamic lag states of the state space (0 without aerodynamics)."""
+        if self.rfa is None:
+            return 0
+        if self.method == 'minimum-state':
+            return self.rfa.fit.n_lag_states
+        return self.rfa.n_lag_states + (self.rfa_gust.n_lag_states if self.has_gust else 0)
+
+    def lag_state_names(self, coordinates):
+        """Names of the lag states: Roger's ``lag{j}_{coordinate}`` then ``lag{j}_gust``, the
+        minimum-state's ``lag{a}``.
+        """
+        if self.rfa is None:
+            return []
+        if self.method == 'minimum-state':
+            return [f'lag{a}' for a in range(self.n_lag_states)]
+        out = [f'lag{j}_{q}' for j in range(self.lag_roots.size) for q in coordinates]
+        if self.has_gust:
+            out += [f'lag{j}_gust' for j in range(self.rfa_gust.lag_roots.size)]
+        return out
 
 
 @dataclass

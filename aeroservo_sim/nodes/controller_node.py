@@ -14,15 +14,20 @@ answer it did not get) is answered with the cached command, so the control law n
 twice for one step.
 The sensors subscription is created when ``plant_info`` arrives, with the plant's
 ``lockstep_reliability``.
+
+A law that raises (SystemExit included) or returns a command that is not one finite number
+per model input ends the node with status 1, after one error line naming the law, the step
+(the plant's, from the tag), its sim time, the error and the law's line that raised
+(:class:`~aeroservo_sim.engine.controllers.ControllerError`): ``aeroservo-sim run`` reports
+that line as the reason its run ended.
 """
 import json
-import math
 
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from ..engine.controllers import check_command, load_controller
+from ..engine.controllers import Channels, ControllerError, load_controller, step_law
 from ..inputs.errors import InputError
 from ..runtime.parameters import CONTROLLER
 from ..runtime.runs import RunFilter
@@ -85,7 +90,8 @@ class ControllerNode(Node):
         if self.info is not None and (n_y, n_u, dt) == self._shape:
             return
         try:
-            self.controller = load_controller(self.params['controller'], n_y, n_u, dt)
+            self.controller = load_controller(self.params['controller'], n_y, n_u, dt,
+                                              Channels.from_info(info))
         except InputError as exc:
             self.get_logger().error(f'cannot build the controller: {exc}')
             self.exit_code = 2
@@ -123,28 +129,29 @@ class ControllerNode(Node):
             self._publish_raw(self._last)    # a resent request: the same answer again
             return
         try:
-            # a writable copy: a user's law may work on its input in place; the one check of
-            # its answer (controllers.check_command, as offline) names the law's class
-            u = check_command(self.controller.step(self.k * self.dt, y.copy()),
-                              self._shape[1], self.controller)
-        except InputError as exc:
-            self.k += 1
-            self.get_logger().warning(f'the control law returned a bad command; not sent: '
-                                      f'{exc}', throttle_duration_sec=1.0)
-            return
-        except Exception as exc:  # a user's control law must not take the node down
-            self.get_logger().error(f'controller step failed: {exc!r}',
-                                    throttle_duration_sec=1.0)
+            # a writable copy: a user's law may work on its input in place; the one call and
+            # check of the law (controllers.step_law, as offline) names the law's class
+            u = step_law(self.controller, self.k * self.dt, y.copy(), self._shape[1],
+                         self.k if tag is None else tag)
+        except ControllerError as exc:
+            self._law_failed(exc)
             return
         self.k += 1
-        values = u.tolist()     # for a few values faster than np.isfinite + arrays.set_data
-        if len(values) != self._shape[1] or not all(map(math.isfinite, values)):
-            self.get_logger().warning('the control law returned a bad command; not sent',
-                                      throttle_duration_sec=1.0)
-            return
+        values = u.tolist()
         # tagged with the request's step (untagged for a plant that does not tag)
         self._last, self._last_tag = self._encoder.encode(values, tag), tag
         self._publish_raw(self._last)
+
+    def _law_failed(self, exc):
+        """The law raised or returned a bad command: the run ends with its error (logged in
+        one line, which ``aeroservo-sim run`` reports), and the node exits with status 1.
+        """
+        if self.controller is None:
+            return
+        self.controller = None            # (messages already queued are not answered)
+        self.get_logger().error(str(exc))
+        self.exit_code = 1
+        self.context.try_shutdown()
 
     def _srv_reset(self, request, response):
         if self.controller is not None:

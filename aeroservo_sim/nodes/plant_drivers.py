@@ -46,6 +46,15 @@ class Driver:
         self.node, self.core, self.sim, self.out = node, core, core.sim, out
         self.cfg = node.cfg
         self.context = node.context        # (ends_quietly shuts it down on Ctrl-C)
+        self.sent = None                   # the step whose outputs went out last
+
+    def publish(self):
+        """The outputs of the current step, once: a step already published is not sent
+        again (the end of a run, a diverged step), so a bag holds each step once.
+        """
+        if self.sent != self.sim.k:
+            self.out.outputs()
+            self.sent = self.sim.k
 
     def create_timers(self, clock, own):
         """Create the driver's timers on ``clock``, each recorded with ``own(timer)``."""
@@ -59,6 +68,10 @@ class Driver:
     def resume(self):
         """The plant runs again (unpaused, reset while running): go on stepping."""
 
+    def restarted(self):
+        """The core was reset to step 0: its outputs go out again."""
+        self.sent = None
+
     def advance(self):
         """One step; on divergence the status goes out at once (and a bounded run ends)."""
         if self.core.advance():
@@ -66,13 +79,13 @@ class Driver:
         if self.sim.status == 'diverged':
             self.node.publish_status()
             if self.cfg.duration > 0:
-                self.out.outputs()
+                self.publish()
                 self.end_run(0)
         return False
 
     def finish_if_done(self):
         if self.core.finished:
-            self.out.outputs()
+            self.publish()
             self.node.publish_status()
             self.node.get_logger().info(
                 f'finished: {self.sim.k} steps, t = {self.sim.t:.4f} s')
@@ -164,9 +177,12 @@ class RealtimeDriver(Driver):
         stepping thread; an rclpy timer's wake-ups are placed by their time).
         """
         for _ in range(self.core.due(now, period)):   # more than one: catching up
+            self.publish()            # step 0 (and the first after a reset) before its step
             if not self.advance():
                 break
-            self.out.outputs()
+            self.publish()
+            if self.core.paused:      # a scheduled pause: the steps owed wait for resume
+                break
         self.finish_if_done()
 
 
@@ -181,10 +197,11 @@ class FreerunDriver(Driver):
         if self.core.paused:
             return
         for _ in range(FREERUN_BATCH):
+            self.publish()            # step 0 (and the first after a reset) before its step
             if not self.advance():
                 break
-            self.out.outputs()
-            if self.core.finished:
+            self.publish()
+            if self.core.finished or self.core.paused:     # (paused: a scheduled pause)
                 break
         self.finish_if_done()
 
@@ -224,6 +241,7 @@ class LockstepDriver(Driver):
     def request(self):
         """Publish the sensors of this step: the request for its command."""
         self.out.outputs()
+        self.sent = self.sim.k
         self.protocol.requested(time.perf_counter())
 
     @ends_quietly

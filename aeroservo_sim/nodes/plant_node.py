@@ -126,6 +126,7 @@ class PlantNode(LifecycleNode):
         # -- core objects -------------------------------------------------------------------
         self.core = core = PlantCore(cfg, log=self._log)
         core.paused = True                 # until activated
+        core.on_change = self._on_changes  # the schedule's changes, and pauses of run_steps
         self.sim = core.sim
         if cfg.speed != self.sim.speed:          # 0: the model's flight.speed, now shown as is
             self._own_change = True
@@ -314,6 +315,25 @@ class PlantNode(LifecycleNode):
         self.get_logger().info(f'{len(specs)} scheduled disturbance(s): '
                                + ', '.join(s.get('type', '?') for s in specs))
 
+    def _on_changes(self, changes):
+        """A scheduled change (or the end of lockstep single steps) was applied by the core,
+        with the lock held: the ``speed`` parameter and the latched description follow it; a
+        pause is reported at once.
+        """
+        speeds = [c.value for c in changes if c.name == 'speed']
+        if speeds:
+            self._own_change = True
+            self.set_parameters([Parameter('speed', Parameter.Type.DOUBLE, self.sim.speed)])
+            self._own_change = False
+            self.out.info()
+            self.get_logger().info(f'scheduled: airspeed now {self.sim.speed} m/s at step '
+                                   f'{self.sim.k}', throttle_duration_sec=1.0)
+        if self.core.paused:
+            if any(c.name == 'pause' for c in changes):
+                self.get_logger().info(f'scheduled: paused at step {self.sim.k}, t = '
+                                       f'{self.sim.t:.6f} s')
+            self.publish_status()
+
     def _on_set_parameters(self, params):
         if getattr(self, '_own_change', False) or not hasattr(self, 'cfg'):
             return SetParametersResult(successful=True)    # declaration, or our own update
@@ -350,6 +370,7 @@ class PlantNode(LifecycleNode):
         with self.lock:
             response.message = self.core.reset()
             response.success = True
+            self.driver.restarted()        # step 0 again: its outputs go out again
             if not self.core.paused:
                 self.driver.resume()
             return response
@@ -364,9 +385,15 @@ class PlantNode(LifecycleNode):
 
     def _srv_step(self, request, response):
         with self.lock:
+            if self.lockstep:     # the loop runs one more step: with its controller's answer
+                was = self.core.paused
+                response.success, response.message = self.core.run_steps(1)
+                if response.success and was:
+                    self.driver.resume()
+                return response
             response.success, response.message = self.core.single_step()
             if response.success or self.core.paused:
-                self.out.outputs()
+                self.driver.publish()
             return response
 
 

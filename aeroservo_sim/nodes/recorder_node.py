@@ -22,7 +22,10 @@ QoS
     transient-local, so the latched description is recorded even if the recorder starts late.
 Metadata
     ``custom_data`` of the rosbag2 metadata (``metadata.yaml``, and the mcap file's ``rosbag2``
-    metadata record) carries ``aeroservo_sim.model_hash``, ``aeroservo_sim.run_parameters``
+    metadata record) carries ``aeroservo_sim.model_hash``, ``aeroservo_sim.controller`` and
+    ``aeroservo_sim.disturbance_schedule`` (where the run parameters say: ``aeroservo-sim run``
+    gives the controller's spec, options and file hash, and the gust schedule),
+    ``aeroservo_sim.run_parameters``
     (JSON), ``aeroservo_sim.plant_info`` (JSON), ``aeroservo_sim.mode``,
     ``aeroservo_sim.time_source`` and ``aeroservo_sim.recorder`` (JSON: per-topic counts).
     The same information is also in the bag as messages: the latched ``plant_info`` and a
@@ -336,6 +339,10 @@ class RecorderNode(Node):
                   'plant_info': json.dumps(info) if info else '',
                   'mode': self.cfg.mode, 'time_source': 'sim' if self.cfg.sim_time else 'system',
                   'namespace': self.get_namespace(), 'run_id': str(info.get('run_id', ''))}
+        # what aeroservo-sim run says of the controller and the disturbances (launcher)
+        for key in ('controller', 'disturbance_schedule'):
+            if key in self.cfg.run_parameters:
+                custom[key] = json.dumps(self.cfg.run_parameters[key])
         for key, value in custom.items():
             self.writer.set_custom_data(CUSTOM_PREFIX + key, value)
         # the same, next to the storage file, written atomically: a recording killed before

@@ -118,6 +118,9 @@ PLANT = [
                   choices=TRIM_SOURCES),
     ParameterSpec('duration', 0.0, 'stop after this sim time [s] and exit; 0: run until '
                   'stopped', range=(0.0, 1e7)),
+    ParameterSpec('schedule', '', 'run-time changes at sim times, applied at the nearest step: '
+                  'entries separated by spaces (T:speed=U [m/s], T:pause, T0:T1:speed=U0:U1 '
+                  'a ramp; T [s]), or a schedule YAML file; empty: none', read_only=True),
     ParameterSpec('publish_state', False, 'also publish the full state vector',
                   read_only=True),
     ParameterSpec('named_topics', False, 'also publish sensors, nonlinear parameters and state '
@@ -328,6 +331,7 @@ class PlantConfig:
     trim: str
     trim_source: str
     duration: float
+    schedule: str
     publish_state: bool
     named_topics: bool
     lifecycle: bool

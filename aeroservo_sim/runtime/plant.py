@@ -11,29 +11,17 @@ import time
 
 import numpy as np
 
+from ..defaults import default_model
 from ..model.database import RuntimeDatabase
 from ..inputs.errors import InputError
 from ..model.schema import load_model
+from ..engine.schedule import Change, RunSchedule
 from ..engine.simulate import Simulator, initial_state
 from .parameters import parse_initial
 from .runs import new_run_id
 from .timing import JitterStats, StepSchedule
 
-__all__ = ['PlantCore', 'default_model', 'database_path']
-
-
-def default_model():
-    """The shipped Conner model: the installed share folder, else the source tree."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        share = get_package_share_directory('aeroservo_sim')
-        path = os.path.join(share, 'config', 'models', 'conner_freeplay.yaml')
-        if os.path.exists(path):
-            return path
-    except Exception:  # noqa: BLE001 - no ament index outside a ROS 2 install
-        pass
-    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    return os.path.join(here, 'config', 'models', 'conner_freeplay.yaml')
+__all__ = ['PlantCore', 'database_path']
 
 
 def database_path(model, dt):
@@ -65,11 +53,20 @@ class PlantCore:
         if not speed:
             raise InputError("the model has no flight.speed: give the airspeed", 'plant_node',
                              'speed')
+        try:
+            # run-time changes at sim times (engine.schedule): applied in advance(), as offline
+            self.changes = RunSchedule.from_text(c.schedule, c.dt)
+        except InputError as exc:
+            raise InputError(str(exc), 'plant_node', 'schedule') from None
+        if any(ch.name == 'pause' for ch in self.changes.at(0)):
+            raise InputError('a pause at t = 0 is start_paused; schedule a pause later',
+                             'plant_node', 'schedule')
         db_path = c.database or database_path(self.model, c.dt)
         t0 = time.perf_counter()
         # the cache folder is ours (file names from content hashes): a stale file there is
         # replaced; a user's file holding another model's database is kept unless told
-        self.database = RuntimeDatabase.open(db_path, self.model, c.dt, speeds=[speed],
+        self.database = RuntimeDatabase.open(db_path, self.model, c.dt,
+                                             speeds=[speed, *self.changes.speeds()],
                                              overwrite=c.database_overwrite or not c.database,
                                              strict=c.database_strict)
         self.database_file = db_path
@@ -126,6 +123,10 @@ class PlantCore:
         self._rows = None
         self._rows_from = 0
         self.foreign_publishers = []      # other nodes publishing on the plant's own topics
+        self.start_speed = self.sim.speed
+        self.pause_at = None              # lockstep single steps: the step to pause at again
+        self.on_change = None             # the node's on_change(changes): a scheduled change
+        self._apply_changes()             # (those of step 0, before its outputs)
 
     # -- inputs ---------------------------------------------------------------------------
     def inputs(self):
@@ -218,10 +219,33 @@ class PlantCore:
             self.log('error', f'diverged at t = {self.sim.t:.4f} s (a coordinate passed its '
                               'limit); stepping stopped')
             return False
+        if self.changes:
+            self._apply_changes()
+        if self.pause_at is not None and self.sim.k >= self.pause_at:
+            self.pause_at = None
+            self.paused = True
+            if self.on_change is not None:
+                self.on_change(())
         duration = self.config.duration
         if duration > 0 and self.sim.t >= duration - 1e-12:
             self.finished = True
         return True
+
+    def _apply_changes(self):
+        """The scheduled changes of the current step, before its outputs (as
+        :func:`aeroservo_sim.engine.simulate.simulate`); the node hears of them through
+        ``on_change``.
+        """
+        changes = self.changes.at(self.sim.k)
+        if not changes:
+            return
+        for change in changes:
+            if change.name == 'speed':
+                self.set_speed(change.value)
+            elif change.name == 'pause':
+                self.paused = True
+        if self.on_change is not None:
+            self.on_change(changes)
 
     def _note_age(self, age):
         self._age = age
@@ -257,9 +281,17 @@ class PlantCore:
 
     # -- services ---------------------------------------------------------------------------
     def reset(self):
-        """Back to the initial state, exactly; the command to zero."""
+        """Back to the initial state, exactly; the command to zero; a schedule starts over
+        (from the airspeed the run started with).
+        """
         self.sim.reset()
         self.y_next = None
+        self.pause_at = None
+        if self.changes:
+            self.set_speed(self.start_speed)
+            if self.on_change is not None:        # (the node's speed parameter follows)
+                self.on_change((Change(0, 'speed', self.start_speed),))
+            self._apply_changes()
         self.command = np.zeros(self.nc)
         self.command_tag = self._age = None
         self.finished = False
@@ -272,6 +304,20 @@ class PlantCore:
         self.paused = bool(paused)
         return was, (f'{"paused" if self.paused else "running"} at step {self.sim.k}, '
                      f't = {self.sim.t:.6f} s')
+
+    def run_steps(self, n=1):
+        """Run ``n`` more steps, then pause again: the lockstep single step, each step with
+        its controller's answer (the loop runs as usual). While such steps are still being
+        run, ``n`` more are added. Returns (success, message).
+        """
+        if self.pause_at is not None:
+            self.pause_at += n
+        elif not self.paused:
+            return False, 'pause first: single steps are taken while paused'
+        else:
+            self.pause_at = self.sim.k + n
+            self.paused = False
+        return True, f'stepping to step {self.pause_at}'
 
     def single_step(self):
         """One step while paused: (success, message)."""

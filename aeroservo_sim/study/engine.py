@@ -14,6 +14,12 @@ table is written; a later run computes only the cases not yet stored.
 
 Results do not depend on where a case ran, nor on the batching: each case is simulated on
 its own by the same compiled kernel from the same inputs.
+
+Workers of a LocalCluster are spawned with glibc's malloc thresholds raised
+(``MALLOC_MMAP_THRESHOLD_``, ``MALLOC_TRIM_THRESHOLD_``; Dask's default trim threshold makes a
+case cost a worker 1.5x its CPU time elsewhere, see :func:`_worker_malloc_environ`). Workers
+started by hand (``dask worker``) get the same speed with those two variables in their
+environment, e.g. ``MALLOC_MMAP_THRESHOLD_=67108864 MALLOC_TRIM_THRESHOLD_=268435456``.
 """
 import json
 import math
@@ -78,6 +84,7 @@ def make_client(scheduler=None, scheduler_file=None, workers=None, timeout=30):
         ``cluster`` is None for an existing scheduler (it is not ours to close).
     """
     import logging
+    import dask
     from distributed import Client, LocalCluster
     if scheduler and scheduler_file:
         raise ValueError('give a scheduler address or a scheduler file, not both')
@@ -94,10 +101,37 @@ def make_client(scheduler=None, scheduler_file=None, workers=None, timeout=30):
     # (the workers' logs are silenced but for the critical: a case that fails comes back
     # through its future, and a worker shut down with the cluster after Ctrl-C logs the
     # broken heartbeat as an error with a traceback of no use to the user)
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address='127.0.0.1:0', silence_logs=logging.CRITICAL,
-                           env=env)
+    with dask.config.set({'distributed.nanny.pre-spawn-environ': _worker_malloc_environ()}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address='127.0.0.1:0', silence_logs=logging.CRITICAL,
+                               env=env)
     return Client(cluster, timeout=timeout), cluster
+
+
+#: glibc's malloc thresholds in the LocalCluster's workers [bytes]: temporaries up to
+#: ``MMAP_THRESHOLD`` come from the heap, and up to ``TRIM_THRESHOLD`` of free memory stays
+#: there (see :func:`_worker_malloc_environ`).
+MALLOC_MMAP_THRESHOLD = 64 << 20
+MALLOC_TRIM_THRESHOLD = 256 << 20
+
+
+def _worker_malloc_environ():
+    """Dask's variables set before a worker is spawned, with glibc's malloc thresholds
+    raised (:data:`MALLOC_MMAP_THRESHOLD`, :data:`MALLOC_TRIM_THRESHOLD`).
+
+    Dask sets ``MALLOC_TRIM_THRESHOLD_=65536`` by default, to hand freed memory back to the
+    system at once. Setting it also fixes glibc's mmap threshold at 128 KiB, so every array of
+    a case (a state history of 1.8 MB, the FFT buffers of the summary) is a fresh mapping
+    whose pages fault in one by one: measured, a freeplay case costs a worker 1.5x the CPU
+    time it costs a plain process (11 against 7.5 ms; the outputs and the summary 1.7x). A
+    worker of a study holds a bounded working set (at most ``runner.SUB_BATCH`` cases of
+    state history), so keeping freed memory costs little.
+    """
+    import dask
+    out = dict(dask.config.get('distributed.nanny.pre-spawn-environ', default={}) or {})
+    out.update({'MALLOC_MMAP_THRESHOLD_': MALLOC_MMAP_THRESHOLD,
+                'MALLOC_TRIM_THRESHOLD_': MALLOC_TRIM_THRESHOLD})
+    return out
 
 
 class StudyEngine:
@@ -113,7 +147,8 @@ class StudyEngine:
     workers : int, optional
         Processes of the LocalCluster (default: all cores).
     batch : int, optional
-        Cases per task (default: about four tasks per worker thread, at most 2e6 steps).
+        Cases per task (default: about eight tasks per worker thread, at most 64 cases and
+        1e6 steps: short tasks, so that the last ones end together).
     flush_seconds : float
         Rows received are stored at least this often.
     progress : callable, optional
@@ -166,8 +201,8 @@ class StudyEngine:
         if self.batch:
             return int(self.batch)
         steps = max(1, int(round(self.spec.duration / self.spec.dt)))
-        cap = max(1, min(128, int(2e6 // steps)))
-        return max(1, min(cap, math.ceil(pending / (4 * max(threads, 1)))))
+        cap = max(1, min(64, int(1e6 // steps)))
+        return max(1, min(cap, math.ceil(pending / (8 * max(threads, 1)))))
 
     def run(self):
         """Compute the missing cases and write the table; returns a :class:`StudyReport`."""

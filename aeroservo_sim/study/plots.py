@@ -121,7 +121,7 @@ def stability_map_figure(table, spec, path, x, y, amplitude_output):
     """Regime and LCO amplitude over ``x`` and ``y`` (see the module docstring)."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
-    from ..analysis.plots import _plt, save
+    from ..analysis.plots import _plt, _suptitle, save
     plt = _plt()
     col = f'amplitude.{amplitude_output}'
     xs, ys, sev, amp = map_cells(table, x, y, col)
@@ -147,23 +147,25 @@ def stability_map_figure(table, spec, path, x, y, amplitude_output):
     for ax in (ax_r, ax_a):
         ax.set_xlabel(f'{x} [{xu}]' if xu else x)
         ax.set_ylabel(f'{y} [{yu}]' if yu else y)
-    fig.suptitle(f'study {spec.name}: {table.num_rows} cases, {spec.duration:g} s each')
+    _suptitle(fig, f'study {spec.name}: {table.num_rows} cases, {spec.duration:g} s each', 12)
     save(fig, path)
     return {'x': xs, 'y': ys, 'severity': sev, 'amplitude': amp}
 
 
 def exceedance_figure(table, spec, path, outputs, by=None):
     """Exceedance curves of the peaks of ``outputs``, one curve per value of ``by``."""
-    from ..analysis.plots import _plt, save
+    from ..analysis.plots import _plt, _suptitle, save
     plt = _plt()
-    fig, axes = plt.subplots(1, len(outputs), figsize=(5.5 * len(outputs), 4.6),
-                             constrained_layout=True, squeeze=False)
     ok = [r != 'error' for r in table.column('regime').to_pylist()]
     groups = [(None, np.asarray(ok))]
     if by is not None:
         bv = table.column(by).to_pylist()
         groups = [(g, np.array([b == g and k for b, k in zip(bv, ok)]))
                   for g in sorted(set(bv))]
+    beside = len(groups) > 4       # many curves: the key beside the axes, not over the curves
+    width = (7.0 if beside else 5.5) * len(outputs)
+    fig, axes = plt.subplots(1, len(outputs), figsize=(width, 4.6), constrained_layout=True,
+                             squeeze=False)
     curves = {}
     for ax, name in zip(axes[0], outputs):
         col = f'peak.{name}'
@@ -180,8 +182,13 @@ def exceedance_figure(table, spec, path, outputs, by=None):
         ax.set_xlabel(f'peak |{name}| over the run [{_shown([0.0], unit)[1]}]')
         ax.set_ylabel('fraction of cases exceeding')
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle(f'study {spec.name}: exceedance of peak values ({table.num_rows} cases)')
+        if beside:
+            ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.01, 1.0),
+                      borderaxespad=0.0)
+        else:
+            ax.legend(fontsize=8)
+    _suptitle(fig, f'study {spec.name}: exceedance of peak values ({table.num_rows} cases)',
+              12)
     save(fig, path)
     return curves
 

@@ -28,7 +28,7 @@ from . import CONNER, SOURCE_ROOT, python_cmd, wait_for
 __all__ = [
     'DOMAIN_RANGE', 'RosProcess', 'assert_clean_exit', 'isolated_domain',
     'python_cmd', 'ros_env', 'ros_process', 'wait_for', 'quiet', 'node_process', 'statuses',
-    'plant_process', 'controller_process', 'paused_at', 'run_cli',
+    'plant_process', 'controller_process', 'paused_at', 'run_cli', 'graph_cli',
 ]
 
 #: Domain ids handed out to tests (bench/ros_baselines.py uses 60..99; 0 is the default).
@@ -279,3 +279,12 @@ def run_cli(log_dir, *args, timeout=300, env=None):
         full = ros_env(domain_id, log_dir, env)
         return subprocess.run([sys.executable, '-m', 'aeroservo_sim.cli', *args], env=full,
                               cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def graph_cli(domain_id, log_dir, *args, timeout=60):
+    """``aeroservo-sim ARGS`` on ``domain_id`` (a graph running there: ``pause``, ``step``,
+    ``param`` ...), a subprocess; returns the text ``subprocess.CompletedProcess``.
+    """
+    return subprocess.run([sys.executable, '-m', 'aeroservo_sim.cli', *args],
+                          env=ros_env(domain_id, log_dir), cwd=SOURCE_ROOT,
+                          capture_output=True, text=True, timeout=timeout)

@@ -18,11 +18,12 @@ Example::
 from ..nodes.background import BackgroundNode, call_service
 from . import python_cmd, wait_for
 from .processes import (DOMAIN_RANGE, WHEEL_BOOTSTRAP_VARIABLES, RosProcess, assert_clean_exit,
-                        controller_process, isolated_domain, node_process, paused_at,
+                        controller_process, graph_cli, isolated_domain, node_process, paused_at,
                         plant_process, quiet, ros_env, ros_process, run_cli, statuses)
 
 __all__ = ['Probe', 'DOMAIN_RANGE', 'WHEEL_BOOTSTRAP_VARIABLES', 'RosProcess',
-           'assert_clean_exit', 'controller_process', 'isolated_domain', 'node_process',
+           'assert_clean_exit', 'controller_process', 'graph_cli', 'isolated_domain',
+           'node_process',
            'paused_at', 'plant_process', 'python_cmd', 'quiet', 'ros_env', 'ros_process',
            'run_cli', 'statuses', 'wait_for']
 
