@@ -24,6 +24,9 @@ run on, all in one run:
   of ``bench/core.py`` (the Conner airfoil at 17.447 m/s, 30 s, a 20 deg one-cycle flap
   oscillation; median of ``KERNEL_SAMPLES`` runs) and on ``KERNEL_CASES`` cases of the
   freeplay clearance study (input histories built outside the timing);
+* where a freeplay case's time goes (:func:`case_parts`: sub-systems, input histories, kernel,
+  outputs, summary, row; each part the best of ``PART_REPEATS`` runs, on ``PART_CASES``
+  cases), in this process;
 * ``config/studies/freeplay_clearance.yaml`` (1200 deterministic cases of 10 s) and
   ``config/studies/turbulence_monte_carlo.yaml`` (300 turbulence records of 10 s) on a
   LocalCluster of 2 workers, warm: cases/s, steps/s (the steps the rows report), CPU share
@@ -47,6 +50,10 @@ SOURCE = os.environ.get('AEROSERVO_BENCH_SOURCE') or ROOT
 if SOURCE not in sys.path:
     sys.path.insert(0, SOURCE)
 
+# one BLAS thread, as in the study's workers: the kernel baseline and the parts of a case are
+# measured in this process as a worker computes them
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
 import numpy as np  # noqa: E402
 
 MODEL = os.path.join(ROOT, 'config', 'models', 'conner_freeplay.yaml')
@@ -54,6 +61,8 @@ SHIPPED = {'deterministic': os.path.join(ROOT, 'config', 'studies', 'freeplay_cl
            'turbulence': os.path.join(ROOT, 'config', 'studies', 'turbulence_monte_carlo.yaml')}
 KERNEL_SAMPLES = 15
 KERNEL_CASES = 60
+PART_CASES = 40
+PART_REPEATS = 5
 
 
 def study_data(n_delta, n_speed, duration=10.0):
@@ -188,12 +197,67 @@ def kernel_baseline(spec):
             'study_cases': len(runs), 'study_cases_cpu_share': cpu / wall}
 
 
+def case_parts(spec, n_cases=PART_CASES, repeats=PART_REPEATS):
+    """Where a freeplay case's time goes, in this process [ms per case]: each part of
+    ``runner.run_cases``'s compiled path timed alone on ``n_cases`` cases of the study (spread
+    over its grid), the best of ``repeats`` runs of each (a figure the machine's other load
+    hardly moves), summed over the cases. Parts: the sub-systems of the case's airspeed and
+    gap (``build_subsystems``), the input histories, the kernel (``kernels.run``), the
+    outputs (``result_from_run``), the summary (``summarize``) and the rest of the row.
+    """
+    import inspect
+    from aeroservo_sim.analysis.response import summarize
+    from aeroservo_sim.engine import kernels
+    from aeroservo_sim.engine import simulate as sim
+    from aeroservo_sim.model.database import build_subsystems
+    from aeroservo_sim.study import runner
+    from aeroservo_sim.study.cases import iter_cases
+    # (the instants' input history of the outputs, where the tree has it)
+    instant = 'U_out' in inspect.signature(sim.result_from_run).parameters
+    ctx = runner.StudyContext(spec.model, spec.duration, spec.dt, spec.switching,
+                              spec.settle_time, list(spec.outputs), spec.seed)
+    cases = list(iter_cases(spec))
+    cases = cases[7::max(1, len(cases) // n_cases)][:n_cases]
+    nsteps = int(round(spec.duration / spec.dt))
+    runner.run_cases(ctx, cases[:2])                                   # numba's cache, plans
+    best = {}
+
+    def timed(part, f):
+        t = float('inf')
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            out = f()
+            t = min(t, time.perf_counter() - t0)
+        best[part] = best.get(part, 0.0) + t
+        return out
+
+    for case in cases:
+        p = runner._prepare(ctx, case)
+        timed('build_subsystems', lambda: build_subsystems(p.model, p.speed, spec.dt))
+        rows = timed('inputs', lambda: [
+            sim.input_rows(p.model, p.disturbances, p.sub, nsteps, spec.dt, extra=1,
+                           **({'where': w} if instant else {}))
+            for w in (('midpoint', 'instant') if instant else ('midpoint',))])
+        out = timed('kernel', lambda: kernels.run(p.sub, p.x0, rows[0][:nsteps],
+                                                  spec.switching, p.model.limits, p.model.n))
+        res = timed('result_from_run', lambda: sim.result_from_run(
+            p.model, p.sub, rows[0], out, spec.switching, p.speed, spec.dt, *rows[1:]))
+        timed('summarize', lambda: summarize(res, spec.settle_time))
+        timed('row', lambda: runner._row(ctx, p, res, 'compiled'))
+    best['row'] -= best['summarize']                   # (the row's own work, beside it)
+    out = {k: v / len(cases) * 1e3 for k, v in best.items()}
+    out['total'] = sum(out.values())
+    out['cases'] = len(cases)
+    return out
+
+
 def run_shipped(workers=2):
     """The kernel baseline, then both shipped studies on ``workers`` processes."""
     from aeroservo_sim.study.spec import load_study
     specs = {k: load_study(v) for k, v in SHIPPED.items()}
     out = {'source': SOURCE, 'loadavg_before': os.getloadavg(),
-           'kernel': kernel_baseline(specs['deterministic'])}
+           'kernel': kernel_baseline(specs['deterministic']),
+           'parts_ms_per_case': case_parts(specs['deterministic'])}
     folder = tempfile.mkdtemp(prefix='aeroservo_bench_shipped_')
     try:
         for name, spec in specs.items():
@@ -255,7 +319,9 @@ def shipped_main(args):
                 'deterministic_vs_kernel_x_workers': float(np.median(
                     [r['deterministic_vs_kernel_x_workers'] for r in rs])),
                 'turbulence_vs_deterministic_cases': float(np.median(
-                    [r['turbulence_vs_deterministic_cases'] for r in rs]))}
+                    [r['turbulence_vs_deterministic_cases'] for r in rs])),
+                'parts_ms_per_case': {k: _median(rs, 'parts_ms_per_case', k)
+                                      for k in rs[0]['parts_ms_per_case']}}
     out['workers'] = args.workers
     out['cpus'] = os.cpu_count()
     if args.json:
@@ -270,6 +336,9 @@ def shipped_main(args):
               f"({det['cases_per_s']:.1f} cases/s, CPU share {det['cpu_share']:.2f}) on "
               f"{args.workers} workers; turbulence Monte Carlo {turb['cases_per_s']:.1f} "
               f"cases/s (CPU share {turb['cpu_share']:.2f})")
+        parts = r['parts_ms_per_case']
+        print('        a freeplay case [ms, best of %d each]: ' % PART_REPEATS + ', '.join(
+            f'{k} {v:.3f}' for k, v in parts.items() if k != 'cases'))
     return 0
 
 

@@ -20,6 +20,9 @@ from aeroservo_sim.inputs.errors import DatabaseError, InputError
 from aeroservo_sim.testing import CONNER, SOURCE_ROOT, TEST_DATA as DATA
 
 BAD = os.path.join(DATA, 'bad')
+#: The line a controller file naming a class prints before its module is imported.
+NOTE = 'aeroservo-sim: note: the controller file '
+
 EXPECTED = json.load(open(os.path.join(BAD, 'expected.json')))
 
 
@@ -127,8 +130,14 @@ def test_generated_case(capsys, tmp_path, name, needle):
     assert sorted(os.listdir(tmp_path)) == ([] if path.startswith('/dev') else [name])
 
 
+#: The verbs that take ``--model`` (an options case of another verb is given as it is).
+_MODEL_VERBS = ('flutter', 'simulate', 'sweep', 'run')
+
+
 def _option_args(args):
-    """``args`` of an options case with the shipped model (every verb but run takes it)."""
+    """``args`` of an options case, with the shipped model for a verb that takes one."""
+    if args[0] not in _MODEL_VERBS:
+        return list(args)
     return [args[0], '--model', CONNER, *args[1:]]
 
 
@@ -214,7 +223,8 @@ _IDS = ([c[0] for s in ('models', 'controllers', 'parameters', 'generated') for 
 def test_every_case_ends_in_one_line_within_seconds_and_bounded_memory(guarded, case):
     r = guarded[case]
     assert r['code'] == (1 if 'failed at step' in r['needle'] else 2), r
-    lines = r['err'].strip().splitlines()
+    # (a controller file naming a class announces the import first: a note, not an error)
+    lines = [ln for ln in r['err'].strip().splitlines() if not ln.startswith(NOTE)]
     assert len(lines) == 1 and 'Traceback' not in r['err'], r['err']
     assert r['needle'].replace(os.path.basename(r['file'] or '?'), r['file'] or '?') in lines[0] \
         or r['needle'] in lines[0], lines[0]

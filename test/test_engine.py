@@ -200,3 +200,46 @@ def test_reference_with_held_inputs_is_the_discrete_system(conner):
     assert events == res.events > 4
     scale = np.abs(res.x[:, :3]).max()
     assert np.abs(X[:, :3] - res.x[:, :3]).max() < 1e-9 * scale
+
+
+def _mask_products(sub, X, R, W):
+    """The outputs as every region's masked rows' products give them (the one definition)."""
+    Y = np.empty((len(X), len(sub.outputs)))
+    for r in np.unique(R):
+        sel = R == r
+        Y[sel] = X[sel] @ sub.C[r].T + W[sel] @ sub.D[r].T + sub.y0[r]
+    return Y
+
+
+@pytest.mark.parametrize('outputs', ['shipped', 'acceleration'])
+def test_outputs_by_region_are_the_masked_products(conner, outputs):
+    # result_from_run's outputs, bit for bit (signs of zeros too) those of the per-region
+    # products: the shipped outputs each read one state (no product is formed), an
+    # acceleration output reads them all (gathered rows, BLAS); non-finite inputs and a run in
+    # one region take the products' path as well
+    from aeroservo_sim.engine import kernels
+    from aeroservo_sim.engine.simulate import (_outputs_by_region, _single_state_outputs,
+                                               input_rows, one_cycle_flap)
+    model = conner
+    if outputs == 'acceleration':
+        raw = dict(conner.raw)
+        raw['outputs'] = list(raw['outputs']) + [
+            {'name': 'beta_acc', 'kind': 'acceleration', 'coefficients': {'beta': 1}}]
+        model = model_from_dict(raw, conner.source, os.path.dirname(conner.source))
+    sub = RuntimeDatabase(model, 1e-3, speeds=[]).get(17.447)
+    flap = [one_cycle_flap(model, np.radians(8), 3.0)]
+    U = input_rows(model, flap, sub, 3000, 1e-3, extra=1)
+    W = input_rows(model, flap, sub, 3000, 1e-3, extra=1, where='instant')
+    X, R = kernels.run(sub, np.zeros(sub.n_states), U[:3000], 'event', model.limits,
+                       model.n)[:2]
+    assert len(np.unique(R)) == 3 and np.any(X == 0)
+    W = W[:len(X)]
+    bad = W.copy()
+    bad[7, 0] = np.inf
+    one = int(np.argmax(R != R[0]))                      # the rows before the first switch
+    with np.errstate(invalid='ignore'):                  # (inf * 0 in the products)
+        for x, r, w in ((X, R, W), (X, R, bad), (X[:one], R[:one], W[:one])):
+            got, want = _outputs_by_region(sub, x, r, w), _mask_products(sub, x, r, w)
+            assert got.shape == want.shape and got.tobytes() == want.tobytes()
+        assert np.isnan(_outputs_by_region(sub, X, R, bad)[7]).any()
+    assert (_single_state_outputs(sub, np.unique(R)) is None) == (outputs == 'acceleration')

@@ -29,6 +29,12 @@ OPTIONAL_PIP = {
     'dask': "studies: pip install 'aeroservo_sim[study]'",
     'distributed': "studies: pip install 'aeroservo_sim[study]'",
     'pyarrow': "studies (the Parquet table): pip install 'aeroservo_sim[study]'",
+    # the decompressors of bag recovery (bags/recovery.py): rosbags' own dependencies, so
+    # whatever installs rosbags installs them; ``compression`` is the standard library's
+    # from Python 3.14 on (backports.zstd before it)
+    'lz4': 'bag recovery of lz4 chunks: installed with rosbags',
+    'backports': 'bag recovery of zstd chunks (Python < 3.14): installed with rosbags',
+    'compression': 'bag recovery of zstd chunks: the standard library from Python 3.14',
 }
 
 

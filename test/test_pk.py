@@ -123,3 +123,28 @@ def test_bad_input_is_named(conner):
                                                                  table_Q=None))
     with pytest.raises(ValueError, match='tabulated forces'):
         pk_flutter(bare, 0, [5.0, 10.0])
+
+
+def test_flutter_cli_prints_pk_beside_the_fit_and_flags_a_bad_fit(tmp_path, capsys):
+    import json
+    import yaml
+    from aeroservo_sim.cli import main
+    from aeroservo_sim.testing import CONNER
+    assert main(['flutter', '--model', CONNER, '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    for r in out['regions']:
+        assert r['pk']['agrees'], r          # the 4-lag fit of Theodorsen's forces: < 0.3 %
+        assert abs(r['pk']['speed_difference']) < 0.005
+    assert out['warnings'] == []
+    # one lag root: the fit's flutter is 13 % low (20.8 against 23.8 m/s) and is flagged
+    with open(CONNER) as f:
+        raw = yaml.safe_load(f)
+    raw['aerodynamics']['rfa']['lag_roots'] = [2.5]
+    bad = tmp_path / 'badfit.yaml'
+    bad.write_text(yaml.safe_dump(raw))
+    assert main(['flutter', '--model', str(bad)]) == 0
+    text = capsys.readouterr().out
+    assert 'flap_below: the fit\'s flutter 20.8 m/s' in text and 'p-k' in text
+    assert main(['flutter', '--model', str(bad), '--no-pk', '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert 'pk' not in out['regions'][0] and out['warnings'] == []

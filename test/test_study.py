@@ -19,6 +19,7 @@ import time
 import numpy as np
 import pytest
 
+from aeroservo_sim.analysis.response import settled_slice
 from aeroservo_sim.cli import main
 from aeroservo_sim.study import cases as study_cases
 from aeroservo_sim.study.spec import StudyError, load_study, study_from_dict
@@ -239,6 +240,41 @@ def test_run_cases_equal_simulate(tmp_path):
         assert row['backend'] == ('numpy' if 'controller' in case['inputs'] else 'compiled')
     assert rows[0]['model_hash'] != rows[-1]['model_hash']        # K_beta 3.9 and 2.0
     assert rows[-1]['rms.beta'] != rows[-2]['rms.beta']            # the gain acts
+
+
+def test_freeplay_rows_are_simulate_and_summarize_column_by_column(tmp_path):
+    # the shipped freeplay clearance study's kind of case (one-cycle flap, event switching,
+    # every regime on the grid: decay, harmonic and periodic LCO, chaos, divergence): every
+    # summary column of the worker's row is that of simulate + summarize, bit for bit
+    from aeroservo_sim.study.runner import run_cases, summary_columns
+    data = {'name': 'freeplay', 'model': CONNER, 'duration': 6.0, 'seed': 5,
+            'switching': 'event', 'outputs': ['beta', 'alpha', 'hinge_moment'],
+            'reference_speed': 'flutter',
+            'fixed': {'one_cycle.amplitude': 0.35, 'one_cycle.frequency': 3.0},
+            'grid': {'delta0': ['radians(0.1)', 'radians(1.0)', 'radians(3.0)'],
+                     'speed_ratio': [0.3, 0.59, 0.83, 0.96, 1.05]}}
+    spec = load_study(write_study(tmp_path, data))
+    cases = list(study_cases.iter_cases(spec))
+    rows = run_cases(_context(spec), cases)
+    assert len({r['regime'] for r in rows}) >= 3
+    names = [name for name, _ in summary_columns(spec.model, spec.outputs)]
+    for case, row in zip(cases, rows):
+        model, res, s = _oracle(spec, case, str(tmp_path))
+        sl = settled_slice(res.t, spec.settle_time)
+        want = {'regime': s.regime, 'status': s.status, 'error': None, 'frequency': s.frequency,
+                'region_switches': s.region_switches, 'events': res.events,
+                'steps': s.steps, 'diverged_at': res.diverged_at,
+                'settle_time': s.settle_time, 'harmonic_fraction': s.harmonic_fraction,
+                'periodic_misfit': s.periodic_misfit}
+        want.update({f'rms.{k}': v for k, v in s.rms.items()})
+        for name in spec.outputs:
+            y = res.y[:, res.outputs.index(name)]
+            want[f'peak.{name}'] = float(np.max(np.abs(y)))
+            want[f'amplitude.{name}'] = float(0.5 * (y[sl].max() - y[sl].min()))
+        assert sorted(want) == sorted(names)
+        for name in names:
+            assert repr(row[name]) == repr(want[name]), (name, case['inputs'])
+        assert row['backend'] == 'compiled'
 
 
 def test_database_once_per_variant_and_speed():

@@ -8,15 +8,28 @@ the elastic axis and the hinge positive like ``alpha`` and ``beta``.
 In the frequency domain, with reduced frequency ``k = omega b / U`` and ``p = i k``, the forces
 are ``F = q_inf Q(p) xi`` with ``q_inf = rho U^2 / 2``; ``Q`` depends on ``k`` only.
 
+The gust column comes in two models (``gust_model``): ``uniform``, the gust over the whole
+chord at once as an equivalent plunge velocity (no penetration), and ``sears``, a sinusoidal
+gust convected over the chord, Sears' function referenced to the leading edge, whose indicial
+counterpart is Kussner's function.
+
 References
 ----------
 T. Theodorsen, "General Theory of Aerodynamic Instability and the Mechanism of Flutter",
 NACA Report 496, 1935.
+W. R. Sears, "Some Aspects of Non-Stationary Airfoil Theory and Its Practical Application",
+J. Aeronautical Sciences 8(3), 1941.
+R. L. Bisplinghoff, H. Ashley and R. L. Halfman, *Aeroelasticity*, Addison-Wesley, 1955,
+sec. 5-7 (Sears' function, Kussner's function).
 """
 import numpy as np
-from scipy.special import hankel2
+from scipy.special import hankel2, j0, j1
 
-__all__ = ['theodorsen_function', 'theodorsen_constants', 'airfoil_gaf', 'AirfoilGeometry']
+__all__ = ['theodorsen_function', 'sears_function', 'theodorsen_constants', 'airfoil_gaf',
+           'AirfoilGeometry', 'GUST_MODELS']
+
+#: The gust columns :func:`airfoil_gaf` can give (``aerodynamics.gust_model``).
+GUST_MODELS = ('uniform', 'sears')
 
 
 def theodorsen_function(k):
@@ -41,6 +54,43 @@ def theodorsen_function(k):
     h0 = hankel2(0, k[pos])
     out[pos] = h1 / (h1 + 1j * h0)
     return out if out.ndim else complex(out)
+
+
+def sears_function(k, reference='leading_edge'):
+    """Sears' function: the lift of a thin airfoil in a convected sinusoidal gust.
+
+    The gust ``w_g = w0 exp(i omega (t - x_ref / U))`` [upward], with ``x_ref`` the distance
+    travelled aft of the reference point, gives the lift (upward, per unit span)
+    ``L = 2 pi rho U b w0 S(k) exp(i omega t)``, acting at the quarter chord for every k.
+
+    Parameters
+    ----------
+    k : float or array_like
+        Reduced frequency ``omega b / U`` (k >= 0).
+    reference : {'leading_edge', 'mid_chord'}
+        Where the gust phase is taken: at the leading edge (where a gust front arrives at
+        ``s = 0``: the frequency-domain counterpart of Kussner's indicial function) or at
+        mid-chord (Sears' own). They differ by the travel over a semichord:
+        ``S_le(k) = S_mid(k) exp(-i k)``.
+
+    Returns
+    -------
+    complex or ndarray of complex
+        ``S_mid(k) = C(k) (J0(k) - i J1(k)) + i J1(k)``; S(0) = 1.
+
+    References
+    ----------
+    W. R. Sears, J. Aeronautical Sciences 8(3), 1941; Bisplinghoff, Ashley and Halfman (1955),
+    sec. 5-7.
+    """
+    if reference not in ('leading_edge', 'mid_chord'):
+        raise ValueError(f"reference must be 'leading_edge' or 'mid_chord', got {reference!r}")
+    k = np.asarray(k, dtype=float)
+    C = np.asarray(theodorsen_function(k))
+    S = C * (j0(k) - 1j * j1(k)) + 1j * j1(k)
+    if reference == 'leading_edge':
+        S = S * np.exp(-1j * k)
+    return S if S.ndim else complex(S)
 
 
 def theodorsen_constants(c):
@@ -120,7 +170,7 @@ class AirfoilGeometry:
         return Mnc, Bnc, Knc, s_circ, r1, r0
 
 
-def airfoil_gaf(k, geometry, dofs=('h', 'alpha', 'beta')):
+def airfoil_gaf(k, geometry, dofs=('h', 'alpha', 'beta'), gust_model='uniform'):
     """Generalized aerodynamic forces Q(ik) of the airfoil, and the gust column.
 
     Parameters
@@ -130,15 +180,32 @@ def airfoil_gaf(k, geometry, dofs=('h', 'alpha', 'beta')):
     geometry : AirfoilGeometry
     dofs : sequence of {'h', 'alpha', 'beta'}
         Which Theodorsen coordinates the model has, in the model's order.
+    gust_model : {'uniform', 'sears'}
+        ``uniform``: the gust over the whole chord at once, treated as an equivalent plunge
+        velocity (no gust penetration: Sears' effect is neglected). ``sears``: the gust
+        convected over the chord, its phase at the leading edge (:func:`sears_function`):
+        the lift ``-4 pi b S_le(k)`` per unit ``w_g / U`` acting at the quarter chord, so that
+        a sharp-edged gust whose front reaches the leading edge at ``s = 0`` gives Kussner's
+        lift. Plunge and pitch only: the flap hinge moment of a penetrating gust needs the
+        chordwise pressure, which is not modelled (a flap in ``dofs`` is refused).
 
     Returns
     -------
     Q : ndarray (len(k), n, n) complex
         ``F = q_inf Q xi`` for the chosen coordinates.
     Qg : ndarray (len(k), n, 1) complex
-        Force per unit gust angle ``w_g / U`` of a uniform upward gust over the chord, treated
-        as an equivalent plunge velocity (no gust penetration: Sears' effect is neglected).
+        Force per unit gust angle ``w_g / U`` (upward gust) on the chosen coordinates.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``gust_model``, or ``sears`` with the flap among ``dofs``.
     """
+    if gust_model not in GUST_MODELS:
+        raise ValueError(f'gust_model must be one of {GUST_MODELS}, got {gust_model!r}')
+    if gust_model == 'sears' and 'beta' in dofs:
+        raise ValueError("gust_model 'sears' gives plunge and pitch forces only: the flap "
+                         "hinge moment of a penetrating gust is not modelled")
     k = np.atleast_1d(np.asarray(k, dtype=float))
     order = {'h': 0, 'alpha': 1, 'beta': 2}
     idx = [order[d] for d in dofs]
@@ -148,5 +215,10 @@ def airfoil_gaf(k, geometry, dofs=('h', 'alpha', 'beta')):
     C = theodorsen_function(k)[:, None, None]
     full = 2.0 * (-(Mnc * p ** 2 + b * Bnc * p + b * b * Knc)
                   + C * s_circ[None, :, None] * (r1[None, None, :] * p + b * r0[None, None, :]))
-    gust = 2.0 * b * (-Mnc[None, :, 0:1] * p + C * s_circ[None, :, None])
+    if gust_model == 'sears':
+        # the whole lift of the penetrating gust at the quarter chord: s_circ's h and alpha
+        # rows are exactly the lift -2 pi and its moment about the elastic axis
+        gust = 2.0 * b * sears_function(k)[:, None, None] * s_circ[None, :, None]
+    else:
+        gust = 2.0 * b * (-Mnc[None, :, 0:1] * p + C * s_circ[None, :, None])
     return full[:, idx][:, :, idx], gust[:, idx, :]

@@ -28,7 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import CubicSpline, interp1d
 
-__all__ = ['PKResult', 'pk_flutter', 'table_interpolator', 'INTERPOLATIONS']
+__all__ = ['PKResult', 'pk_flutter', 'pk_beside_fit', 'table_interpolator', 'INTERPOLATIONS',
+           'AGREEMENT']
+
+#: The largest relative difference in flutter speed or frequency between the state space
+#: (with the fit) and the p-k method (without it) that ``flutter`` does not flag.
+AGREEMENT = 0.02
 
 #: How the table is interpolated in k: ``linear`` (as MSC Nastran's PK method does by
 #: default; never overshoots in a wide gap of the table) or ``cubic`` (not-a-knot cubic spline
@@ -172,8 +177,25 @@ def _crossing(speeds, damping, frequency):
     return best
 
 
+def _table(model, which):
+    """``(k, Q)`` of the table the p-k method interpolates."""
+    aero = model.aero
+    if which not in ('auto', 'fitted', 'verification'):
+        raise ValueError(f"table must be 'auto', 'fitted' or 'verification', got {which!r}")
+    dense = getattr(aero, 'verify_k', None)
+    if which == 'verification' and dense is None:
+        raise ValueError(f'{model.source}: the model has no verification table')
+    if which == 'verification' or (which == 'auto' and dense is not None
+                                   and (aero.table_k is None or dense.size > aero.table_k.size)):
+        return dense, aero.verify_Q
+    if aero.table_k is None or aero.table_Q is None:
+        raise ValueError(f'{model.source}: the p-k method needs tabulated forces '
+                         f'(aerodynamics type {aero.kind!r} has none)')
+    return aero.table_k, aero.table_Q
+
+
 def pk_flutter(model, region, speeds, interpolation='linear', gaf=None, tol=1e-7,
-               max_iter=60):
+               max_iter=60, table='auto'):
     """Flutter of one region by the p-k method on the tabulated forces (no rational fit).
 
     Parameters
@@ -190,6 +212,9 @@ def pk_flutter(model, region, speeds, interpolation='linear', gaf=None, tol=1e-7
     gaf : callable, optional
         ``k -> Q(ik)`` (n, n) to use instead of the table (an exact function, such as
         Theodorsen's, for a check of the table's interpolation).
+    table : {'auto', 'fitted', 'verification'}
+        Which table: the one the fit was made to, or the dense verification table of an
+        imported model (``model.aero.verify_k``); ``auto`` takes the denser.
     tol : float
         Relative tolerance on k of the iteration.
     max_iter : int
@@ -201,10 +226,8 @@ def pk_flutter(model, region, speeds, interpolation='linear', gaf=None, tol=1e-7
     """
     aero = model.aero
     if gaf is None:
-        if aero.table_k is None or aero.table_Q is None:
-            raise ValueError(f'{model.source}: the p-k method needs tabulated forces '
-                             f'(aerodynamics type {aero.kind!r} has none)')
-        gaf = table_interpolator(aero.table_k, aero.table_Q, interpolation)
+        k_tab, Q_tab = _table(model, table)
+        gaf = table_interpolator(k_tab, Q_tab, interpolation)
     speeds = np.asarray(speeds, dtype=float)
     if speeds.ndim != 1 or speeds.size < 2 or not np.all(np.diff(speeds) > 0) \
             or not speeds[0] > 0:
@@ -215,6 +238,7 @@ def pk_flutter(model, region, speeds, interpolation='linear', gaf=None, tol=1e-7
     b = aero.reference_length
     modes, omega, shapes = _structural_modes(M, K)
     k_floor = 1e-4 * (float(np.max(aero.table_k)) if aero.table_k is not None else 1.0)
+    k_floor = max(k_floor, 1e-6)
     n_s, n_m = speeds.size, modes.size
     frequency = np.zeros((n_s, n_m))
     damping = np.zeros((n_s, n_m))
@@ -232,3 +256,42 @@ def pk_flutter(model, region, speeds, interpolation='linear', gaf=None, tol=1e-7
             converged[i, j] = ok
     v, f, j = _crossing(speeds, damping, frequency)
     return PKResult(reg.name, speeds, modes, frequency, damping, converged, v, f, j)
+
+
+def pk_beside_fit(model, results, speeds, points=100):
+    """The p-k solution of each region beside the state-space results, and whether they agree.
+
+    Parameters
+    ----------
+    model : Model
+    results : list of FlutterResult
+        :func:`aeroservo_sim.analysis.flutter.flutter_analysis` of the same model.
+    speeds : array_like
+        The scan; the p-k method runs on ``points`` speeds evenly over its range.
+    points : int
+
+    Returns
+    -------
+    list of (PKResult, dict)
+        The dict: ``flutter_speed``, ``flutter_frequency`` (p-k), ``speed_difference``,
+        ``frequency_difference`` (relative to the p-k's), ``agrees`` (both within
+        :data:`AGREEMENT`, or both stable over the scan).
+    """
+    speeds = np.asarray(speeds, dtype=float)
+    scan = np.linspace(speeds[0], speeds[-1], min(points, speeds.size))
+    out = []
+    for res in results:
+        pk = pk_flutter(model, res.region, scan)
+        fit_u = getattr(res, 'oscillatory_speed', None)
+        fit_f = getattr(res, 'oscillatory_frequency', None)
+        row = {'flutter_speed': pk.flutter_speed, 'flutter_frequency': pk.flutter_frequency,
+               'speed_difference': None, 'frequency_difference': None}
+        if pk.flutter_speed is None or fit_u is None:
+            row['agrees'] = pk.flutter_speed is None and fit_u is None
+        else:
+            du = (fit_u - pk.flutter_speed) / pk.flutter_speed
+            df = (fit_f - pk.flutter_frequency) / pk.flutter_frequency
+            row.update(speed_difference=du, frequency_difference=df,
+                       agrees=bool(abs(du) <= AGREEMENT and abs(df) <= AGREEMENT))
+        out.append((pk, row))
+    return out

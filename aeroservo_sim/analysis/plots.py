@@ -66,8 +66,11 @@ def _display(values, unit):
     return values, unit
 
 
-def flutter_figure(results, path, title='', max_frequency=None):
-    """Frequency and damping ratio vs airspeed for each region, flutter points marked."""
+def flutter_figure(results, path, title='', max_frequency=None, pk=None):
+    """Frequency and damping ratio vs airspeed for each region, flutter points marked; with
+    ``pk`` (a :class:`~aeroservo_sim.analysis.pk.PKResult` per region) the p-k branches on the
+    tabulated forces as lines beside the state space's roots (dots).
+    """
     plt = _plt()
     fig, (ax_f, ax_z) = _figure(2, 1, figsize=(8, 7), sharex=True)
     colors = plt.rcParams['axes.prop_cycle'].by_key()['color']
@@ -87,6 +90,12 @@ def flutter_figure(results, path, title='', max_frequency=None):
         ax_f.plot([], [], 'o', color=c, label=label)
         if res.flutter_speed is not None:
             ax_z.axvline(res.flutter_speed, color=c, ls='--', lw=0.8)
+        if pk is not None and pk[i] is not None:
+            ax_f.plot(pk[i].speeds, pk[i].frequency, '-', lw=0.7, color=c, alpha=0.8)
+            ax_z.plot(pk[i].speeds, pk[i].damping, '-', lw=0.7, color=c, alpha=0.8)
+    if pk is not None:
+        ax_f.plot([], [], '-', color='0.4', lw=0.7,
+                  label='lines: p-k on the tabulated forces (no fit)')
     ax_f.set_ylabel('frequency [Hz]')
     if max_frequency:
         ax_f.set_ylim(0, max_frequency)

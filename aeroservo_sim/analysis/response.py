@@ -34,9 +34,12 @@ Classification (the five motions of Conner et al. 1997, and rest), in this order
                    multiple (1 ... 8) of the fundamental period;
     ``chaotic``    otherwise.
 """
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
+from scipy.fft import rfft
 
 __all__ = ['ResponseSummary', 'summarize', 'settled_slice', 'dominant_frequency', 'classify',
            'REGIMES', 'summary_from_arrays', 'region_report', 'command_summary']
@@ -77,13 +80,32 @@ def settled_slice(t, settle_time=None):
     return slice(min(start, max(len(t) - 2, 0)), len(t))
 
 
+@lru_cache(maxsize=8)
+def _hann(size):
+    """``np.hanning(size)``, computed once per length (read-only)."""
+    w = np.hanning(size)
+    w.flags.writeable = False
+    return w
+
+
+@lru_cache(maxsize=8)
+def _frequencies(size, dt):
+    """``np.fft.rfftfreq(size, dt)``, computed once per length and step (read-only)."""
+    f = np.fft.rfftfreq(size, dt)
+    f.flags.writeable = False
+    return f
+
+
+# The spectra are scipy.fft's rfft: pocketfft, as numpy.fft (the same values, tested), with its
+# plans kept (the last 16 per thread), where numpy.fft makes the plan anew on every call: a
+# third of the time at the lengths of a settled part, rarely a product of small primes.
 def dominant_frequency(signal, dt):
     """Dominant frequency [Hz] of ``signal`` sampled at ``dt`` (0 for a constant signal)."""
     s = np.asarray(signal, float) - np.mean(signal)
     if s.size < 4 or not np.any(s):
         return 0.0
     nfft = 1 << int(np.ceil(np.log2(4 * s.size)))
-    spec = np.abs(np.fft.rfft(s * np.hanning(s.size), nfft))
+    spec = np.abs(rfft(s * _hann(s.size), nfft))
     spec[0] = 0.0
     i = int(np.argmax(spec))
     if 0 < i < spec.size - 1:
@@ -96,40 +118,71 @@ def dominant_frequency(signal, dt):
 
 
 def _harmonic_fraction(s, dt, f0):
-    s = s - s.mean()
-    if f0 <= 0 or not np.any(s):
-        return 0.0
-    spec = np.abs(np.fft.rfft(s * np.hanning(s.size))) ** 2
-    f = np.fft.rfftfreq(s.size, dt)
+    """The share of the variance of ``s`` within +-15 % of ``f0`` (its Hann spectrum)."""
+    return _harmonic_fractions([s], dt, f0)[0]
+
+
+def _harmonic_fractions(signals, dt, f0):
+    """:func:`_harmonic_fraction` of each of ``signals`` (equal lengths), in one transform."""
+    rows = [s - s.mean() for s in signals]
+    out = [0.0] * len(rows)
+    live = [i for i, s in enumerate(rows) if f0 > 0 and np.any(s)]
+    if not live:
+        return out
+    size = rows[live[0]].size
+    w = _hann(size)
+    block = np.empty((len(live), size))
+    for j, i in enumerate(live):
+        np.multiply(rows[i], w, out=block[j])
+    spec = np.abs(rfft(block, axis=-1)) ** 2
+    f = _frequencies(size, dt)
     band = (f > 0.85 * f0) & (f < 1.15 * f0)
-    return float(spec[band].sum() / spec[1:].sum())
+    for j, i in enumerate(live):
+        out[i] = float(spec[j][band].sum() / spec[j][1:].sum())
+    return out
 
 
 def _periodic_misfit(s, dt, f0):
+    """The least ``||s(t + P) - s(t)|| / ||s(t)||`` over periods P of 1 ... 8 fundamental
+    periods, each searched +-3 samples about its nominal lag.
+    """
     s = s - s.mean()
     norm = np.linalg.norm(s)
     if f0 <= 0 or norm == 0:
         return float('inf')
     best = float('inf')
-    for m in range(1, 9):
-        lag = int(round(m / (f0 * dt)))
-        if lag >= s.size // 2:
-            break
-        # search a few samples around the nominal lag: the period is only known to +-1 bin
-        for d in range(-3, 4):
-            L = lag + d
-            if L <= 0:
-                continue
-            a, b = s[L:], s[:-L]
-            best = min(best, float(np.linalg.norm(a - b) / np.linalg.norm(b)))
+    diff = np.empty(s.size)
+    for L in _lags(s.size, dt, f0):
+        b = s[:-L]
+        e = np.subtract(s[L:], b, out=diff[:b.size])
+        # np.linalg.norm of a vector is sqrt(x.dot(x)) (both roots correctly rounded); a zero
+        # ||b|| gives inf or NaN there, which never lowers the least
+        bb = float(b.dot(b))
+        if bb > 0.0:
+            best = min(best, math.sqrt(float(e.dot(e))) / math.sqrt(bb))
     return best
 
 
+def _lags(size, dt, f0):
+    """The lags [samples] the periodic test tries, in order: 1 ... 8 fundamental periods
+    (while shorter than half the signal), each searched +-3 samples about its nominal lag (the
+    period is only known to +-1 bin).
+    """
+    for m in range(1, 9):
+        lag = int(round(m / (f0 * dt)))
+        if lag >= size // 2:
+            return
+        yield from range(max(lag - 3, 1), lag + 4)
+
+
 def classify(t, ref, status='ok', settle_time=None, initial_scale=None, signals=None,
-             unstable=False):
+             unstable=False, spread=None):
     """Classify the motion of the reference signal ``ref`` (see the module docstring).
 
     ``signals`` (N, m), the coordinates, enter the harmonic test (default: ``ref`` alone).
+    ``spread`` (m,), optional: their standard deviations over the settled part, if known
+    (:func:`summary_from_arrays` has them as the RMS), to tell which coordinates move; the
+    decision is the one the exact spread gives (see :func:`_moving`).
 
     Returns
     -------
@@ -155,16 +208,38 @@ def classify(t, ref, status='ok', settle_time=None, initial_scale=None, signals=
         return 'divergent', f0, 0.0, float('inf')
     if last < DECAY_RATIO * first or np.std(s) <= 1e-9 * scale:
         return 'decay', f0, 0.0, float('inf')
-    # coordinates that hardly move (an actuator at rest) say nothing about the waveform
-    spread = np.std(group[sl], axis=0)
-    moving = [i for i in range(group.shape[1]) if spread[i] > 1e-6 * spread.max()]
-    hf = min(_harmonic_fraction(group[sl, i], dt, f0) for i in moving)
+    moving = _moving(group[sl], spread)
+    hf = min(_harmonic_fractions([group[sl, i] for i in moving], dt, f0))
     pm = _periodic_misfit(s, dt, f0)
     if hf >= HARMONIC_FRACTION:
         return 'harmonic_lco', f0, hf, pm
     if pm < PERIODIC_MISFIT:
         return 'periodic_lco', f0, hf, pm
     return 'chaotic', f0, hf, pm
+
+
+def _moving(settled, spread=None):
+    """The coordinates (columns of ``settled``) that move: a standard deviation above 1e-6 of
+    the largest (one that hardly moves, an actuator at rest, says nothing about the waveform).
+
+    The standard deviations are numpy's along the first axis (sums row by row). Others of the
+    same columns (``spread``: each column's own, summed pairwise) decide alike wherever each
+    is farther from the threshold than the two can differ: each is within ``n eps max|x|``
+    (the mean's rounding) plus ``n eps s`` (the squares') of the true value, for ``n`` samples.
+    """
+    if spread is not None and len(spread) == settled.shape[1]:
+        s = np.asarray(spread, float)
+        top = s.max() if s.size else 0.0
+        if top > 0:
+            n = settled.shape[0]
+            peak = np.array([np.abs(settled[:, i]).max() for i in range(s.size)])
+            err = 4 * n * np.finfo(float).eps * (peak + s)       # twice the bound: both ways
+            if np.all(np.abs(s - 1e-6 * top) > err + 1e-6 * err.max()):
+                return [i for i in range(s.size) if s[i] > 1e-6 * top]
+    # (a contiguous copy first: the same sums in the same order, without numpy's slow inner
+    # loop over a strided view's few columns)
+    exact = np.std(np.ascontiguousarray(settled), axis=0)
+    return [i for i in range(exact.size) if exact[i] > 1e-6 * exact.max()]
 
 
 def summary_from_arrays(t, signals, names, ref, status='ok', settle_time=None,
@@ -191,9 +266,10 @@ def summary_from_arrays(t, signals, names, ref, status='ok', settle_time=None,
     sl = settled_slice(t, settle_time)
     tail = np.asarray(region)[sl] if region is not None and len(region) else np.zeros(0, int)
     unstable = bool(tail.size) and np.all(tail == tail[0]) and int(tail[0]) in unstable_regions
-    regime, f0, hf, pm = classify(t, ref, status, settle_time, signals=signals,
-                                  unstable=unstable)
     rms = {n: float(np.std(signals[sl, i])) for i, n in enumerate(names)}
+    spread = list(rms.values()) if len(rms) == signals.shape[1] else None   # (one per column)
+    regime, f0, hf, pm = classify(t, ref, status, settle_time, signals=signals,
+                                  unstable=unstable, spread=spread)
     switches = int(np.count_nonzero(np.diff(region))) if region is not None and len(region) else 0
     return ResponseSummary(regime, rms, f0, len(t) - 1, float(t[sl.start]), hf,
                            (None if not np.isfinite(pm) else pm), switches, status)

@@ -95,6 +95,7 @@ def _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching
     dist = [one_cycle_flap(model, one_cycle, frequency)] if one_cycle else []
     nsteps = int(round(duration / dt))
     U = input_rows(model, dist, subs[0], nsteps, dt, extra=1)
+    W = input_rows(model, dist, subs[0], nsteps, dt, extra=1, where='instant')
     x0 = initial_state(model, subs[0].states, initial)
     rows = []
     # in chunks, so that the progress bar moves; each chunk uses every core
@@ -104,7 +105,7 @@ def _compiled_sweep(model, speeds, duration, dt, one_cycle, frequency, switching
         outs = kernels.run_many(part, x0, U[:nsteps], switching, model.limits, model.n,
                                 workers=processes)
         for sub, speed, out in zip(part, speeds[start:start + chunk], outs):
-            res = result_from_run(model, sub, U, out, switching, speed, dt)
+            res = result_from_run(model, sub, U, out, switching, speed, dt, W)
             row = summarize(res).as_dict()
             row['speed'] = float(speed)
             rows.append(row)

@@ -2,7 +2,7 @@
 
 Needs no ROS: bags are read with ``rosbags`` (:mod:`aeroservo_sim.bags`).
 """
-from .common import atomic_write, check_png, print_bag_summary
+from .common import atomic_write, check_output, check_png, print_bag_summary
 from .validators import nonnegative_float
 
 __all__ = ['register', 'cmd_analyze']
@@ -28,12 +28,9 @@ def cmd_analyze(args):
     import os
     from ..bags.reader import read_bag
     from ..bags.report import analyze_bag_report, export_series
-    from ..inputs.errors import InputError
     check_png(args.plot)
+    check_output(args.out, '--out', OUT_KINDS)
     kind = os.path.splitext(args.out)[1].lower() if args.out else None
-    if args.out and kind not in OUT_KINDS:
-        raise InputError(f'the output must be {", ".join(OUT_KINDS)}, got {args.out!r}',
-                         '--out')
     out, info = analyze_bag_report(args.bag, args.settle_time, args.plot)
     if args.out:
         bag = read_bag(args.bag)

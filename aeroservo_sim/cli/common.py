@@ -18,7 +18,8 @@ from ..vocabulary import TRIM_SOURCES
 from .validators import (airspeed, gust_spec, initial_item, positive_float, scheduled_change,
                          scheduled_ramp)
 
-__all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'progress_bar', 'load_model_arg',
+__all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'check_output', 'progress_bar',
+           'load_model_arg',
            'add_model_options', 'add_speed_argument', 'add_duration_argument',
            'add_controller_argument', 'add_start_arguments', 'add_schedule_arguments',
            'run_schedule', 'add_graph_arguments', 'add_graph_verb',
@@ -27,8 +28,8 @@ __all__ = ['DEFAULT_MODEL', 'atomic_write', 'check_png', 'progress_bar', 'load_m
            'print_bag_summary', 'show_progress', 'print_outcome', 'stop_signals',
            'print_commands']
 
-#: How the default model is shown in help texts; the file is :func:`aeroservo_sim.defaults.
-#: default_model`, found from any working directory.
+#: How the default model is shown in help texts (the file itself is found from any working
+#: directory by :func:`aeroservo_sim.defaults.default_model`).
 DEFAULT_MODEL = os.path.join('config', 'models', 'conner_freeplay.yaml')
 
 
@@ -49,14 +50,81 @@ def atomic_write(path, writer):
             os.unlink(tmp)
 
 
-def check_png(path, option='--plot'):
-    """Refuse a plot path that is not a .png in an existing folder."""
+def _writable_folder(folder, option, path):
+    """Refuse ``folder`` (which exists) unless a file can be created in it: a probe file is
+    created and removed (as root, permissions say nothing: a read-only mount, /proc).
+    """
+    if not os.path.isdir(folder):
+        raise InputError(f'cannot write {path!r}: {folder} is not a folder', option)
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix='.aeroservo-probe-')
+    except OSError as exc:
+        raise InputError(f'cannot write {path!r}: the folder {folder} is not writable '
+                         f'({exc.strerror or exc})', option) from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output(path, option, suffixes=(), folder=False, new=False):
+    """Refuse an output path of ``option`` before any work starts (one line, exit status 2):
+    the one check of every ``--out``, ``--plot``, ``--csv``, ``--record`` and ``--output``.
+
+    Parameters
+    ----------
+    path : str or None
+        The path given (None: the option was not given, nothing to check).
+    option : str
+        The option, named in the message.
+    suffixes : tuple of str, optional
+        Allowed extensions of a file (``('.png',)``), case-insensitive.
+    folder : bool, optional
+        ``path`` is a folder the verb writes into, created if missing (``study --out``,
+        ``run --record``): an existing one must be a folder, a missing one must be creatable
+        (its nearest existing parent a writable folder). Otherwise ``path`` is a file: not a
+        folder, not a device (an existing file is replaced atomically, so it must be a regular
+        file), in an existing folder that is writable.
+    new : bool, optional
+        The folder must not exist yet (a bag folder).
+
+    Raises
+    ------
+    InputError
+        Naming the option and the path.
+    """
     if not path:
         return
-    if not path.lower().endswith('.png'):
-        raise InputError(f'the plot must be a .png file, got {path!r}', option)
-    if not os.path.isdir(os.path.dirname(os.path.abspath(path))):
-        raise InputError('the output folder does not exist', path)
+    if suffixes and not path.lower().endswith(tuple(suffixes)):
+        raise InputError(f'must be a {" or ".join(suffixes)} file, got {path!r}', option)
+    full = os.path.abspath(path)
+    if folder:
+        if os.path.lexists(full):
+            if new:
+                raise InputError(f'{path!r} exists already; choose a new folder', option)
+            if not os.path.isdir(full):
+                raise InputError(f'{path!r} exists and is not a folder', option)
+            _writable_folder(full, option, path)
+            return
+        parent = os.path.dirname(full)
+        while not os.path.lexists(parent) and parent != os.path.dirname(parent):
+            parent = os.path.dirname(parent)
+        _writable_folder(parent, option, path)
+        return
+    if os.path.isdir(full):
+        raise InputError(f'{path!r} is a folder; give a file name', option)
+    if os.path.lexists(full) and not os.path.isfile(full):
+        raise InputError(f'{path!r} exists and is not a regular file (a device, pipe or '
+                         'socket)', option)
+    parent = os.path.dirname(full)
+    if not os.path.lexists(parent):
+        raise InputError(f'cannot write {path!r}: the folder {parent} does not exist', option)
+    _writable_folder(parent, option, path)
+
+
+def check_png(path, option='--plot'):
+    """Refuse a plot path that is not a .png in an existing, writable folder
+    (:func:`check_output`).
+    """
+    check_output(path, option, ('.png',))
 
 
 def progress_bar(label):
@@ -98,7 +166,9 @@ def add_duration_argument(parser):
 def add_controller_argument(parser):
     """``--controller`` (run, simulate): the controller that closes the loop."""
     parser.add_argument('--controller', metavar='SPEC',
-                        help="close the loop: 'zero', a controller YAML file or 'module:Class'")
+                        help="close the loop: 'zero', a controller YAML file or 'module:Class' "
+                             '(a file naming a class, and module:Class, import that Python '
+                             'module and run its code: use only files you trust)')
 
 
 def add_start_arguments(parser):

@@ -5,8 +5,8 @@ import os
 import sys
 import time
 
-from .common import (add_duration_argument, add_speed_argument, named_gust, print_bag_summary,
-                     print_outcome, show_progress, stop_signals)
+from .common import (add_duration_argument, add_speed_argument, check_output, named_gust,
+                     print_bag_summary, print_outcome, show_progress, stop_signals)
 
 __all__ = ['register', 'cmd_demo', 'CASES']
 
@@ -38,6 +38,7 @@ def register(sub):
 def cmd_demo(args):
     from ..bags.report import analyze_bag_report
     from ..graph.launcher import RunRequest, run_graph
+    check_output(args.out, '--out', folder=True)
     # keep the demo's DDS traffic on this machine unless the user chose otherwise
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     stamp = time.strftime('%Y%m%d-%H%M%S')

@@ -26,6 +26,9 @@ def register(sub):
     f.add_argument('--delay', type=analysis_delay, default=0, metavar='STEPS',
                    help='transport delay of the command in the closed loop [steps] (at most '
                         '1000)')
+    f.add_argument('--no-pk', action='store_true',
+                   help='skip the p-k solution on the tabulated forces (without the fit) '
+                        'that is printed beside the state-space flutter')
     f.add_argument('--delays', type=delay_list, metavar='D1,D2,...',
                    help='closed-loop flutter speed for each delay [steps] (nominal region)')
     f.set_defaults(func=cmd_flutter)
@@ -44,24 +47,57 @@ def cmd_flutter(args):
     if args.controller:
         return _closed_loop(args, model, speeds)
     results = flutter_analysis(model, speeds)
+    pk = _pk(model, results, speeds) if not args.no_pk else None
     if args.plot:
         from ..analysis.plots import flutter_figure
-        flutter_figure(results, args.plot, title=f'{model.name}: eigenvalues vs airspeed')
+        flutter_figure(results, args.plot, title=f'{model.name}: eigenvalues vs airspeed',
+                       pk=None if pk is None else [p for p, _ in pk])
     regions = [r.as_dict() for r in results]
-    warnings = model.aero.fit_warnings          # fits worse than 5 % on the dense grid
+    warnings = list(model.aero.fit_warnings)    # fits worse than 5 % on the dense grid
+    if pk is not None:
+        for r, (_, row) in zip(regions, pk):
+            r['pk'] = row
+            if not row['agrees']:
+                warnings.append(_disagreement(r['name'], r, row))
     if args.json:
         print(json.dumps({'model': model.name, 'regions': regions, 'warnings': warnings}))
     else:
         for line in warnings:
             print(f'warning: {line}')
+        pk_head = '' if pk is None else f' {"p-k [m/s]":>10s} {"p-k [Hz]":>9s}'
         print(f'{"region":>22s} {"first instability [m/s]":>24s} {"frequency [Hz]":>15s} '
-              f'{"kind":>10s} {"flutter [m/s]":>14s} {"at [Hz]":>8s}')
+              f'{"kind":>10s} {"flutter [m/s]":>14s} {"at [Hz]":>8s}' + pk_head)
         for r in regions:
             u = 'none in range' if r['flutter_speed'] is None else f'{r["flutter_speed"]:.3f}'
+            tail = '' if pk is None else (f' {_fixed(r["pk"]["flutter_speed"], 2):>10s} '
+                                          f'{_fixed(r["pk"]["flutter_frequency"], 3):>9s}')
             print(f'{r["name"]:>22s} {u:>24s} {_fixed(r["flutter_frequency"], 3):>15s} '
                   f'{r["kind"]:>10s} {_fixed(r["oscillatory_speed"], 2):>14s} '
-                  f'{_fixed(r["oscillatory_frequency"], 3):>8s}')
+                  f'{_fixed(r["oscillatory_frequency"], 3):>8s}' + tail)
+        if pk is not None:
+            print('flutter: the state space with the rational fit; p-k: the tabulated forces '
+                  'without a fit (flagged above where they differ by more than 2 %)')
     return 0
+
+
+def _pk(model, results, speeds):
+    """The p-k method beside the fit, where the model has tabulated forces."""
+    from ..analysis.pk import pk_beside_fit
+    if model.aero.table_k is None:
+        return None
+    return pk_beside_fit(model, results, speeds)
+
+
+def _disagreement(name, r, row):
+    if row['speed_difference'] is None:
+        which = 'the fit' if r['oscillatory_speed'] is not None else 'the p-k method'
+        return (f'{name}: only {which} finds flutter in the scan (the fit and the tabulated '
+                'forces disagree)')
+    return (f'{name}: the fit\'s flutter {r["oscillatory_speed"]:.1f} m/s, '
+            f'{r["oscillatory_frequency"]:.2f} Hz differs from the p-k on the tabulated '
+            f'forces, {row["flutter_speed"]:.1f} m/s, {row["flutter_frequency"]:.2f} Hz, by '
+            f'{100 * row["speed_difference"]:+.1f} % / {100 * row["frequency_difference"]:+.1f} '
+            '% (more than 2 %): the fit is not to be trusted there')
 
 
 def _fixed(value, digits):

@@ -8,6 +8,7 @@ import json
 import os
 import sys
 
+from .common import check_output
 from .validators import existing_file, macroelement_label, positive_int
 
 __all__ = ['register', 'cmd_import_zaero']
@@ -51,6 +52,7 @@ def cmd_import_zaero(args):
     from ..inputs.errors import InputError
     from ..importers.build import import_zaero, write_model
     from ..importers.bulk import BulkError
+    check_output(args.output, '--output', folder=True)
     stem = os.path.splitext(os.path.basename(args.deck))[0]
     name = args.name or f'{stem}.yaml'
     show = None if args.json or not sys.stderr.isatty() else (

@@ -7,7 +7,8 @@ import sys
 from .. import defaults
 from ..vocabulary import MODES, RELIABILITIES, STORAGES
 from .common import (add_controller_argument, add_duration_argument, add_schedule_arguments,
-                     add_speed_argument, add_start_arguments, initial_items, named_gust,
+                     add_speed_argument, add_start_arguments, check_output, initial_items,
+                     named_gust,
                      print_outcome, run_schedule, show_progress, stop_signals)
 from .validators import cpu_list, domain_id
 
@@ -76,6 +77,7 @@ def _model_file(args):
 
 def cmd_run(args):
     from ..graph.launcher import RunRequest, run_graph
+    check_output(args.record, '--record', folder=True, new=True)
     amplitude, length, delay = _gust(args)
     # checked here (one line, exit 2); the plant reads the entries again at its own dt
     schedule = run_schedule(args, defaults.DT, args.duration)

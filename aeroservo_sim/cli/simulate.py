@@ -1,6 +1,5 @@
 """``aeroservo-sim simulate``: the time response at one airspeed, offline (no ROS)."""
 import json
-import os
 import sys
 
 import numpy as np
@@ -11,10 +10,11 @@ from ..runtime.parameters import parse_initial
 from ..vocabulary import SWITCHING_MODES
 from .common import (add_controller_argument, add_duration_argument, add_model_options,
                      add_schedule_arguments, add_speed_argument, add_start_arguments,
-                     atomic_write, check_png, run_schedule,
+                     atomic_write, check_output, check_png, run_schedule,
                      initial_items, load_model_arg, named_gust, print_commands, print_regions,
                      print_rms)
-from .validators import amplitude_frequency, check_run_size, nonnegative_float, time_step
+from .validators import (amplitude_frequency, check_run_size, nonnegative_float, positive_float,
+                         time_step)
 
 __all__ = ['register', 'cmd_simulate', 'initial_condition', 'run_speed']
 
@@ -34,6 +34,10 @@ def register(sub):
     s.add_argument('--switching', choices=SWITCHING_MODES, default=defaults.SWITCHING,
                    help='region switching at step boundaries or at the located event')
     add_controller_argument(s)
+    s.add_argument('--law-timeout', type=positive_float, default=None, metavar='SECONDS',
+                   help="wall time a controller's step may take [s] (default: no limit); a "
+                        'step that runs longer ends the run (exit 1) with one line naming '
+                        'the law, the step and the sim time')
     add_schedule_arguments(s)
     s.add_argument('--settle-time', type=nonnegative_float, metavar='T0',
                    help='start of the settled part for RMS [s] (default: half the run)')
@@ -75,17 +79,20 @@ def _disturbances(args, model, speed):
 
 def cmd_simulate(args):
     from ..analysis.response import region_report, summarize
-    from ..engine.controllers import Channels, ControllerError, load_controller
+    from ..engine.controllers import Channels, ControllerError, TimedLaw, load_controller
     from ..engine.simulate import simulate
     check_png(args.plot)
-    if args.out and os.path.splitext(args.out)[1].lower() not in ('.csv', '.npz'):
-        raise InputError(f'the output must be .csv or .npz, got {args.out!r}', '--out')
+    check_output(args.out, '--out', ('.csv', '.npz'))
     check_run_size(args.duration, args.dt)
     model = load_model_arg(args)
     check_run_size(args.duration, args.dt, model)
     speed = run_speed(args, model)
     ctrl = (load_controller(args.controller, len(model.outputs), len(model.inputs), args.dt,
                             Channels.from_model(model)) if args.controller else None)
+    if args.law_timeout is not None:
+        if ctrl is None:
+            raise InputError('a step timeout needs a --controller', '--law-timeout')
+        ctrl = TimedLaw(ctrl, args.law_timeout)
     schedule = run_schedule(args, args.dt, args.duration)
     if schedule and args.trim:
         raise InputError('--trim runs take no schedule (--at, --ramp, --schedule)', '--trim')

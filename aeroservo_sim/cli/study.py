@@ -4,7 +4,8 @@ Exit status: 0 when every case is stored (failed cases are rows with ``status: e
 counted in the report), 1 when cases are still missing after the run (a task that kept
 killing its workers), 2 for bad input (one line naming the file and the field), 130 when
 interrupted (Ctrl-C or SIGTERM: what was received is stored; run the same command again to
-resume).
+resume). An existing scheduler that cannot be reached, or accepts and never answers, is exit 2
+naming its address within about twice ``--connect-timeout`` (10 s by default).
 """
 import argparse
 import json
@@ -13,6 +14,7 @@ import re
 import signal
 import sys
 
+from ..inputs import limits
 from ..inputs.errors import InputError
 
 __all__ = ['register', 'cmd_study', 'positive_int', 'scheduler_address', 'positive_seconds']
@@ -74,6 +76,12 @@ def register(sub):
     where.add_argument('--scheduler-file', metavar='FILE',
                        help='run on the Dask scheduler described by FILE (dask scheduler '
                             '--scheduler-file FILE)')
+    p.add_argument('--connect-timeout', type=positive_seconds,
+                   default=limits.SCHEDULER_TIMEOUT, metavar='SECONDS',
+                   help='wall time to reach --scheduler / --scheduler-file: the connection '
+                        'and the scheduler\'s handshake, then the client\'s own connection, '
+                        'each within it; unreachable or silent: exit 2, naming the address, '
+                        f'within about twice it ({limits.SCHEDULER_TIMEOUT:g} s)')
     p.add_argument('--batch', type=positive_int, metavar='N',
                    help='cases per task (default: about four tasks per worker)')
     p.add_argument('--flush', type=positive_seconds, default=5.0, metavar='SECONDS',
@@ -104,13 +112,15 @@ def _need_packages():
 def cmd_study(args):
     """Run the ``study`` command; returns the exit status."""
     from ..study.spec import load_study
-    for opt, path, ext in (('--plot', args.plot, '.png'), ('--csv', args.csv, '.csv')):
-        if path and not path.lower().endswith(ext):
-            raise InputError(f'must be a {ext} file, got {path!r}', opt)
+    from .common import check_output
+    check_output(args.plot, '--plot', ('.png',))
+    check_output(args.csv, '--csv', ('.csv',))
+    check_output(args.out, '--out', folder=True)
     if args.scheduler_file and not os.path.isfile(args.scheduler_file):
         raise InputError('no such scheduler file', args.scheduler_file)
     spec = load_study(args.study)
     out = args.out or os.path.join('out', 'studies', spec.name)
+    check_output(out, '--out', folder=True)
     if args.dry_run:
         info = {'name': spec.name, 'cases': spec.n_cases, 'grid_points': spec.grid_size,
                 'samples': spec.samples, 'fingerprint': spec.fingerprint, 'out': out,
@@ -124,7 +134,8 @@ def cmd_study(args):
     from ..study.progress import ProgressBar
     engine = StudyEngine(spec, out, scheduler=args.scheduler,
                          scheduler_file=args.scheduler_file, workers=args.workers,
-                         batch=args.batch, flush_seconds=args.flush, csv=args.csv)
+                         batch=args.batch, flush_seconds=args.flush, csv=args.csv,
+                         connect_timeout=args.connect_timeout)
     if not args.quiet and not args.json:
         engine.progress = ProgressBar(spec.name, reused=len(engine.store.done_ids()))
     def stop(signum, frame):

@@ -28,6 +28,7 @@ sensor and input names and units, in the order of ``y`` and ``u``::
             self.pitch = channels.output('alpha_dot')      # the index of y by name
 """
 import importlib
+import importlib.util
 import inspect
 import math
 import os
@@ -43,7 +44,8 @@ from ..model.regions import RegionGrid
 
 __all__ = ['ZeroController', 'GainController', 'StateSpaceController', 'ScheduledGain',
            'LoopImperfections', 'load_controller', 'check_command', 'controller_name',
-           'ControllerError', 'step_law', 'Channel', 'Channels', 'CONTROLLER_TYPES']
+           'ControllerError', 'step_law', 'Channel', 'Channels', 'CONTROLLER_TYPES',
+           'LawTimeout', 'TimedLaw']
 
 CONTROLLER_TYPES = ('zero', 'gain', 'state_space', 'scheduled_gain', 'class')
 LOOP_KEYS = ('delay_steps', 'sensor_noise', 'noise_seed', 'command_limit', 'rate_limit',
@@ -339,6 +341,7 @@ def _command_error(message, law, source):
     """The InputError of :func:`check_command`, naming the law's class and file (built only
     when there is an error: the check runs every step).
     """
+    law = law.law if isinstance(law, TimedLaw) else law
     name = controller_name(law)
     if source is None:
         try:
@@ -382,8 +385,9 @@ class ControllerError(Exception):
 
 def _law_label(law, source):
     """``module:Class (file)`` of a law; a law wrapped in :class:`LoopImperfections` by the
-    inner law's class and the file.
+    inner law's class and the file (a :class:`TimedLaw` by the law it times).
     """
+    law = law.law if isinstance(law, TimedLaw) else law
     inner = law.inner if isinstance(law, LoopImperfections) else law
     source = source or getattr(law, 'source', None)
     if not source:
@@ -406,7 +410,8 @@ def _raise_site(tb):
         return None
     library = tuple(os.path.realpath(sysconfig.get_paths()[k]) for k in ('stdlib', 'purelib',
                                                                          'platlib'))
-    own = [f for f in frames if not os.path.realpath(f.filename).startswith(library)]
+    own = [f for f in frames if not os.path.realpath(f.filename).startswith(library)
+           and f.name != TimedLaw._overran.__name__]          # not the timer's handler
     f = (own or frames)[-1]
     return f'{f.filename}:{f.lineno} in {f.name}' + (f': {f.line.strip()}' if f.line else '')
 
@@ -428,7 +433,7 @@ def step_law(law, t, y, n_inputs, k, source=None):
     except KeyboardInterrupt:
         raise
     except InputError as exc:
-        if not isinstance(law, LoopImperfections):
+        if not isinstance(law.law if isinstance(law, TimedLaw) else law, LoopImperfections):
             raise ControllerError(_law_label(law, source), k, t, _exception_text(exc),
                                   _raise_site(exc.__traceback__)) from None
         # the inner law's bad command (LoopImperfections checks it)
@@ -440,6 +445,82 @@ def step_law(law, t, y, n_inputs, k, source=None):
         return check_command(u, n_inputs, law, source)
     except InputError as exc:
         raise ControllerError(_law_label(law, source), k, t, exc.message) from None
+
+
+class LawTimeout(Exception):
+    """A control law's ``step`` ran longer than its :class:`TimedLaw` allows."""
+
+
+class TimedLaw:
+    """A control law whose every ``step`` must return within ``seconds`` of wall time
+    (``simulate --law-timeout``): a step that runs longer is interrupted by SIGALRM, and
+    :func:`step_law` turns the :class:`LawTimeout` into the run's :class:`ControllerError`
+    naming the law, the step and the sim time.
+
+    Needs the main thread (signals are delivered there). A wall-clock timer set by someone
+    else (``signal.alarm``) is kept: it is restored after each step with the time it had left,
+    and if it expires during a step its own handler runs. A step costs a few microseconds
+    more (two ``setitimer`` and two ``signal.signal`` calls). A law stuck inside C code that
+    never returns to Python (a BLAS call on a huge matrix) is interrupted once it does.
+
+    Parameters
+    ----------
+    law : object
+        The control law (``reset()``, ``step(t, y)``); its other attributes are reached
+        through this object.
+    seconds : float
+        Wall time [s] allowed per step, > 0.
+    """
+
+    def __init__(self, law, seconds):
+        import signal
+        import threading
+        if not (seconds > 0 and math.isfinite(seconds)):
+            raise InputError(f'must be a positive number of seconds, got {seconds!r}',
+                             '--law-timeout')
+        if threading.current_thread() is not threading.main_thread():
+            raise InputError('a step timeout needs the main thread (SIGALRM)', '--law-timeout')
+        self.law, self.seconds = law, float(seconds)
+        self._signal = signal
+        self._deadline = None
+        self._outer = None
+
+    def __getattr__(self, name):             # command_limit, linear_form, source, channels ...
+        if name == 'law':
+            raise AttributeError(name)
+        return getattr(self.law, name)
+
+    def reset(self):
+        return self.law.reset()
+
+    def _overran(self, signum, frame):
+        import time
+        if self._deadline is not None and time.monotonic() >= self._deadline - 1e-4:
+            raise LawTimeout(f'step() ran longer than the step timeout of {self.seconds:g} s')
+        outer = self._outer                    # someone else's timer came first: theirs
+        if callable(outer):
+            return outer(signum, frame)
+        self._signal.signal(signum, outer if outer is not None else self._signal.SIG_DFL)
+        self._signal.raise_signal(signum)
+
+    def step(self, t, y):
+        import time
+        signal = self._signal
+        start = time.monotonic()
+        self._deadline = start + self.seconds
+        self._outer = signal.signal(signal.SIGALRM, self._overran)
+        before, _ = signal.setitimer(signal.ITIMER_REAL, self.seconds)
+        if 0 < before < self.seconds:
+            signal.setitimer(signal.ITIMER_REAL, before)
+        try:
+            return self.law.step(t, y)
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._outer)
+            self._deadline = None
+            if before > 0:                     # the outer timer, with the time it had left
+                signal.setitimer(signal.ITIMER_REAL,
+                                 max(before - (time.monotonic() - start), 1e-6))
 
 
 def _exception_text(exc):
@@ -615,10 +696,46 @@ def _base_from_file(data, kind, path, n_outputs, n_inputs, dt, channels=None):
         raise InputError('must be a mapping', path, 'options')
     if not isinstance(data.get('class'), str):
         raise InputError("must name the class as 'module:Class'", path, 'class')
-    law = _from_class(data['class'], n_outputs, n_inputs, dt, options, channels,
-                      folder=os.path.dirname(os.path.abspath(path)))
+    folder = os.path.dirname(os.path.abspath(path))
+    _announce_import(path, data['class'], folder)       # before the module's code runs
+    law = _from_class(data['class'], n_outputs, n_inputs, dt, options, channels, folder=folder)
     _remember_file(law, path)
     return law
+
+
+#: (controller file, ``module:Class``) already announced by :func:`_announce_import`.
+_ANNOUNCED = set()
+
+
+def _announce_import(path, spec, folder):
+    """One line on stderr (once per file and class in a process), before the import: the
+    controller file ``path`` imports a module and runs its class, which is code, not data.
+
+    Printed rather than asked for with a flag: a controller file reaches a run by several
+    ways (``simulate``, ``flutter``, ``run``, the controller node's ``controller``
+    parameter, a study's ``controllers``), and the line shows in each (on the terminal, in
+    the node's log) without changing any of them; a class named on the command line as
+    ``module:Class`` is the user's own choice and is not announced.
+    """
+    key = (os.path.abspath(path), spec)
+    if key in _ANNOUNCED:
+        return
+    _ANNOUNCED.add(key)
+    module_name, _, class_name = spec.partition(':')
+    first = module_name.split('.')[0]
+    where = None
+    try:
+        found = importlib.util.find_spec(first) if first else None   # (runs no module code)
+        where = found.origin if found is not None else None
+    except (ImportError, ValueError):
+        pass
+    if where is None and first and os.path.isfile(os.path.join(folder, first + '.py')):
+        where = os.path.join(folder, first + '.py')
+    sys.stderr.write(f'aeroservo-sim: note: the controller file {path} imports module '
+                     f'{module_name!r} ({where or "not found"}) and runs its class '
+                     f'{class_name}: a controller file that names a class runs code; load '
+                     'only files you trust\n')
+    sys.stderr.flush()
 
 
 def _import(module_name, spec, folder=None):

@@ -2,16 +2,23 @@
 
 The loop is the one the ROS graph runs in lockstep, so both give the same numbers:
 
-    y[k] = C_r x[k] + D_r u_pre[k] + y0_r    (u_pre: the previous control command held)
+    y[k] = C_r x[k] + D_r u_y[k] + y0_r      (u_y = [u_c[k-1] + pilot(t[k]), gust(t[k])])
     u_c[k] = controller.step(t[k], y[k])     (zero without a controller)
-    u[k] = [u_c[k] + pilot[k], gust[k]]
+    u[k] = [u_c[k] + pilot[k], gust[k]]      (pilot[k], gust[k]: at t[k] + dt/2)
     x[k+1] = step(x[k], u[k])                (switched discrete system)
 
-Disturbances (gusts, turbulence, pilot inputs) are known functions of time, so they are
-sampled at the middle of each step, ``t[k] + dt/2``: the held value is then the step's
-midpoint value, and a smooth disturbance costs only O(dt^2) error (sampling at ``t[k]``, the
-plain zero-order hold, would cost O(dt)). Controller commands are genuinely held (a digital
-controller with a zero-order hold), as in the ROS loop.
+Disturbances (gusts, turbulence, pilot inputs) are known functions of time, so the inputs a
+step holds are sampled at the middle of the step, ``t[k] + dt/2``: the held value is then the
+step's midpoint value, and a smooth disturbance costs only O(dt^2) error (sampling at
+``t[k]``, the plain zero-order hold, would cost O(dt)). Controller commands are genuinely held
+(a digital controller with a zero-order hold), as in the ROS loop.
+
+The outputs see the inputs at their own instant (``input_rows(..., where='instant')``): the
+disturbances at ``t[k]``, the command still held from step k - 1 (``y[k]`` is what the
+controller answers). An acceleration output ``C_acc x + D u`` is then the derivative of the
+matching velocity output to O(dt^2); with the step's midpoint inputs instead it was off by
+``D u' dt / 2``, first order (13 % of the tip peak in the strut-braced wing's 2.5 g gust at
+dt = 1 ms: the gust angle's direct force). The step's inputs are ``result.u``.
 """
 from dataclasses import dataclass, field
 
@@ -110,29 +117,35 @@ def one_cycle_flap(model, amplitude, frequency=5.0, channel=None):
     return PilotInput(channel, 'one_cycle', amplitude / static[flap], 0.0, frequency=frequency)
 
 
-def input_rows(model, disturbances, sub, nsteps, dt, extra=0):
-    """The input history ``U`` (nsteps + extra, n_inputs) of a run: the disturbances sampled
-    at the step midpoints ``t_k + dt/2`` (see the module docstring).
+def input_rows(model, disturbances, sub, nsteps, dt, extra=0, where='midpoint'):
+    """The input history (nsteps + extra, n_inputs) of a run's disturbances.
+
+    Parameters
+    ----------
+    where : {'midpoint', 'instant'}
+        ``midpoint``: sampled at ``t_k + dt/2``, the inputs held over step k; ``instant``: at
+        ``t_k``, the inputs the outputs of step k see (see the module docstring).
     """
+    if where not in ('midpoint', 'instant'):
+        raise ValueError(f"where must be 'midpoint' or 'instant', got {where!r}")
     t = np.arange(nsteps + extra) * dt
-    return input_history(model, disturbances, t + 0.5 * dt, sub.inputs)
+    return input_history(model, disturbances, t + 0.5 * dt if where == 'midpoint' else t,
+                         sub.inputs)
 
 
-def result_from_run(model, sub, U, out, switching, speed, dt):
+def result_from_run(model, sub, U, out, switching, speed, dt, U_out):
     """A :class:`SimulationResult` from a :func:`aeroservo_sim.engine.kernels.run` result.
 
-    ``U`` holds the inputs of every step and one more row (for the last outputs), which are
-    computed here, vectorized per region.
+    ``U`` holds the inputs of every step and one more row; ``U_out`` (as long) the inputs the
+    outputs see, the disturbances at the steps' instants (``input_rows(..., where='instant')``,
+    see the module docstring). The outputs are computed here, vectorized per region.
     """
     from .kernels import STATUS_DIVERGED, STATUS_NAMES
     X, R, status, last, events = out
     t = np.arange(len(U)) * dt
     keep = last + 1
     Uk = U[:keep]
-    Y = np.empty((keep, len(sub.outputs)))
-    for r in np.unique(R):
-        sel = R == r
-        Y[sel] = X[sel] @ sub.C[r].T + Uk[sel] @ sub.D[r].T + sub.y0[r]
+    Y = _outputs_by_region(sub, X, R, U_out[:keep])
     return SimulationResult(
         t=t[:keep], x=X, y=Y, u=Uk, v=X @ sub.Cv.T, region=R, states=sub.states,
         outputs=sub.outputs, inputs=sub.inputs,
@@ -141,6 +154,61 @@ def result_from_run(model, sub, U, out, switching, speed, dt):
         switching=switching, status=STATUS_NAMES[status],
         diverged_at=(float(t[last]) if status == STATUS_DIVERGED else None), events=events,
         meta={'command': np.zeros((keep, len(model.inputs)))})
+
+
+def _outputs_by_region(sub, X, R, W):
+    """``y[k] = C_r x[k] + D_r w[k] + y0_r`` of every row, as the product of each region's
+    rows ``(X_r C_r^T + W_r D_r^T) + y0_r`` gives it (BLAS).
+
+    The rows of a region are gathered by index (``np.take``: the same rows in the same order
+    as a boolean mask, so the same products, in half the time). When every output reads one
+    state and no input (displacements, velocities, the load of one coordinate: ``C_r`` has at
+    most one nonzero column, the same in every region visited, and ``D_r = 0``), no product is
+    formed: a dot product whose terms are exact zeros but ``c x_j`` is ``c x_j`` rounded once
+    in any order of the sum, and the zero input term adds nothing, for the finite states of a
+    run (the divergence test stops a run at a non-finite or ``|x| > 1e12`` state) and finite
+    inputs. OpenBLAS sums from +0, so a -0 product comes out +0 (the ``+ 0.0``): the same bits
+    (tested).
+    """
+    Y = np.empty((len(X), len(sub.outputs)))
+    counts = np.bincount(R)
+    present = np.flatnonzero(counts)
+    cols = _single_state_outputs(sub, present)
+    if cols is not None and np.isfinite(W).all():
+        for i, j in enumerate(cols):
+            Y[:, i] = _per_row(sub.C[:, i, j], present, R) * X[:, j] + 0.0 \
+                + _per_row(sub.y0[:, i], present, R)
+        return Y
+    for r in present:
+        if counts[r] == len(R):
+            Y[:] = (np.ascontiguousarray(X) @ sub.C[r].T + np.ascontiguousarray(W) @ sub.D[r].T
+                    + sub.y0[r])
+            break
+        idx = np.flatnonzero(R == r)
+        Y[idx] = (np.take(X, idx, axis=0) @ sub.C[r].T + np.take(W, idx, axis=0) @ sub.D[r].T
+                  + sub.y0[r])
+    return Y
+
+
+def _per_row(values, regions, R):
+    """``values[R]``: a region's value on every row, one number if ``regions`` share it (a
+    zero of either sign: added to a sum that is never -0, the same).
+    """
+    first = values[regions[0]]
+    return first if np.all(values[regions] == first) else values[R]
+
+
+def _single_state_outputs(sub, regions):
+    """The state each output reads in ``regions`` (its one nonzero column of ``C_r``, the same
+    in all of them; 0 for an output that is zero), or None if an output reads several states
+    or an input.
+    """
+    if np.any(sub.D[regions]):
+        return None
+    used = np.any(sub.C[regions] != 0, axis=0)             # (n_outputs, n_states)
+    if np.any(used.sum(axis=1) > 1):
+        return None
+    return [int(np.argmax(row)) for row in used]
 
 
 def _check_backend(backend):
@@ -365,10 +433,11 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
         x0 = initial_state(model, sub.states, initial, trim_force, speed)
     nsteps = int(round(duration / dt))
     U = input_rows(model, disturbances, sub, nsteps, dt, extra=1)
+    W = input_rows(model, disturbances, sub, nsteps, dt, extra=1, where='instant')
     if controller is None and not schedule and _compiled(sub, backend):
         from . import kernels                  # the whole run in one compiled call
         out = kernels.run(sub, x0, U[:nsteps], switching, model.limits, model.n, 'compiled')
-        return result_from_run(model, sub, U, out, switching, speed, dt)
+        return result_from_run(model, sub, U, out, switching, speed, dt, W)
     sim = Simulator(db, speed, switching, backend=backend, static_load=trim_force)
     sim.reset(x0)
     states = sim.sub.states
@@ -386,13 +455,15 @@ def simulate(model, speed, duration, dt=1e-3, initial=None, switching='event',
     for k in range(nsteps + 1):
         if schedule:
             _apply_changes(sim, schedule.at(k))
-        u = U[k].copy()
+        u = W[k].copy()                           # the outputs' inputs: at t[k]
         u[:nc] += u_ctrl
         y = sim.outputs(u)
         Y[k] = y
+        u = U[k].copy()                           # the step's: at t[k] + dt/2
+        u[:nc] += u_ctrl
         if k == nsteps:
             command[k] = u_ctrl                   # (held: no command is computed for it)
-            U[k] = u                              # the inputs of the last outputs, as above
+            U[k] = u                              # the step's inputs, as every row's
             break
         if controller is not None:
             u_ctrl = step_law(controller, t[k], y, nc, k)   # ControllerError: the run ends

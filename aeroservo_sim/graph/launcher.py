@@ -22,7 +22,7 @@ from ..inputs.errors import InputError
 from ..runtime.domains import reserve_domain
 from ..runtime.parameters import NODE_PARAMETERS
 from ..runtime.runs import RunFilter, new_run_id
-from ..vocabulary import END_STATES
+from ..vocabulary import CUSTOM_PREFIX, END_STATES
 
 __all__ = ['NodeProcesses', 'StatusWatcher', 'RunRequest', 'RunOutcome', 'run_graph',
            'wait_for_run', 'check_params_file', 'namespace_of', 'NODES']
@@ -461,6 +461,7 @@ class RunOutcome:
     run_id: str = None
     foreign_status: int = 0
     commands: dict = None
+    kept_out: dict = None
 
     @property
     def succeeded(self):
@@ -487,7 +488,25 @@ class RunOutcome:
         return {'reason': self.reason, 'status': self.status, 'exit_codes': self.exit_codes,
                 'record': self.record, 'succeeded': self.succeeded, 'logs': self.log_dir,
                 'recovered': self.recovered, 'domain': self.domain, 'run_id': self.run_id,
-                'foreign_status': self.foreign_status, 'commands': self.commands}
+                'foreign_status': self.foreign_status, 'commands': self.commands,
+                'kept_out': self.kept_out}
+
+
+def _kept_out(status, bag):
+    """What the run's plant and recorder kept out of the run (messages of another graph, or
+    too large), per node and topic: ``{'plant_node': {topic: {'count', 'from'}}, ...}``.
+    """
+    out = {'plant_node': (status or {}).get('kept_out_topics') or {}}
+    if bag is not None:
+        import yaml
+        try:
+            with open(os.path.join(bag, 'metadata.yaml')) as f:
+                custom = yaml.safe_load(f)['rosbag2_bagfile_information']['custom_data'] or {}
+            recorder = json.loads(custom.get(CUSTOM_PREFIX + 'recorder') or '{}')
+        except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+            recorder = {}
+        out['recorder_node'] = recorder.get('kept_out') or {}
+    return out
 
 
 def _recorded_commands(bag):
@@ -581,7 +600,8 @@ def run_graph(request, progress=None):
         if os.path.isfile(os.path.join(request.record, 'metadata.yaml')):
             bag = os.path.abspath(request.record)       # only a bag that was written
     outcome = RunOutcome(why, status, codes, bag, graph.log_dir, recovered, domain,
-                         request.run_id, foreign, _recorded_commands(bag))
+                         request.run_id, foreign, _recorded_commands(bag),
+                         _kept_out(status, bag))
     graph.cleanup(keep=not outcome.succeeded)
     if graph.own_logs and outcome.succeeded:
         outcome.log_dir = None

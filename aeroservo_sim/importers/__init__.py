@@ -8,6 +8,9 @@ bulk
 nastran
     ASCII OP4 matrices and the f06 tables of a modal analysis (bulk-data echo, eigenvalues,
     eigenvectors).
+free_format
+    ZAERO's free-format modal file (``ASSIGN FEM=...,FORM=FREE``): grids, frequencies,
+    generalized masses and mode shapes.
 zaero
     The cards of a ZAERO NLFLTR deck (CAERO7, SPLINE2/3, MKAEROZ, FIXMDEN, DGUST, NLFLTR,
     MLDTRIM, DMI/DMIL, ...), in the deck's units.
@@ -22,4 +25,4 @@ Why not pyNastran: it reads OP4 and (most) ZAERO cards, but pins numpy < 2, whic
 the project (numba, ROS 2 wheels) cannot use; the subset needed here is small, so it is read
 by these modules and tested on the vendored deck.
 """
-__all__ = ['bulk', 'nastran', 'zaero', 'build', 'command']
+__all__ = ['bulk', 'nastran', 'free_format', 'zaero', 'build', 'command']

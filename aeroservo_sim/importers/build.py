@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .bulk import BulkError
+from .free_format import read_free_modes
 from .nastran import read_f06, read_op4
 from .zaero import read_deck, resolve
 
@@ -393,8 +394,9 @@ def import_zaero(deck_path, progress=None, bending_only=(), gap_fill=True, rfa=N
 
 
 def _read_sources(deck_path):
-    """Stage 1: the deck, its modal f06 (``ASSIGN FEM``), units (``AEROZ``) and the g-set
-    matrices of ``ASSIGN MATRIX``, checked against each other (unit modal mass, g-set size).
+    """Stage 1: the deck, its modal data (``ASSIGN FEM``: an MSC f06, or ZAERO's free format
+    with ``FORM=FREE``, :mod:`.free_format`), units (``AEROZ``) and the g-set matrices of
+    ``ASSIGN MATRIX``, checked against each other (unit modal mass, g-set size).
     """
     probe = read_deck(deck_path)
     fem = probe.assigned('FEM')
@@ -402,10 +404,11 @@ def _read_sources(deck_path):
         raise BulkError('no ASSIGN FEM= (the modal f06) in the executive control', deck_path,
                         'ASSIGN FEM')
     fem_file, fem_opts = fem[0]
-    if fem_opts.get('FORM', 'MSC').upper() not in ('MSC', 'NASTRAN'):
-        raise BulkError(f'ASSIGN FEM FORM={fem_opts.get("FORM")} is not supported (MSC f06)',
-                        deck_path, 'ASSIGN FEM')
-    f06 = read_f06(resolve(probe, fem_file))
+    form = fem_opts.get('FORM', 'MSC').upper()
+    if form not in ('MSC', 'NASTRAN', 'FREE'):
+        raise BulkError(f'ASSIGN FEM FORM={fem_opts.get("FORM")} is not supported (MSC f06 or '
+                        'FREE)', deck_path, 'ASSIGN FEM')
+    f06 = (read_free_modes if form == 'FREE' else read_f06)(resolve(probe, fem_file))
     deck = read_deck(deck_path, [c for c in f06.cards if c.name == 'CORD2R'])
     if deck.unsupported_splines:
         c = deck.unsupported_splines[0]

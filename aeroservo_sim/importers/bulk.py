@@ -18,10 +18,11 @@ Numbers follow Nastran's real-number rules: ``1.26+05`` and ``-3.6-05`` are 1.26
 """
 import re
 
+from ..inputs import safeyaml
 from ..inputs.errors import InputError
 
 __all__ = ['BulkError', 'Card', 'parse_number', 'read_cards', 'split_sections',
-           'LARGE_FIELD_CARDS']
+           'read_lines', 'LARGE_FIELD_CARDS']
 
 #: ZAERO cards written with 16-column data fields without the ``*`` marker.
 LARGE_FIELD_CARDS = frozenset({'DMIL'})
@@ -31,6 +32,21 @@ _NASTRAN_EXP = re.compile(r'^([+-]?(?:\d+\.?\d*|\.\d+))([+-]\d+)$')
 
 class BulkError(InputError):
     """A deck, card or field that cannot be read; names the file, the card and the field."""
+
+
+def read_lines(path, limit, what='file'):
+    """The lines of the text file ``path``: a regular file of at most ``limit`` bytes
+    (:mod:`aeroservo_sim.inputs.limits`), refused before it is read otherwise (a device such
+    as ``/dev/zero``, a pipe, a folder); bytes that are not UTF-8 are replaced, as Nastran's
+    and ZAERO's readers ignore them.
+
+    Raises
+    ------
+    BulkError
+        Naming the file: missing, unreadable, not a regular file, or too large.
+    """
+    data = safeyaml.read_bytes(path, limit, BulkError, what, regular=True)
+    return data.decode('utf-8', errors='replace').splitlines()
 
 
 def parse_number(text, source=None, where=None):

@@ -14,17 +14,14 @@ import re
 
 import numpy as np
 
-from .bulk import BulkError, parse_number, read_cards
+from ..inputs import limits
+from .bulk import BulkError, parse_number, read_cards, read_lines
 
 __all__ = ['read_op4', 'read_f06', 'ModalResults']
 
 
-def _read_text(path):
-    try:
-        with open(path, 'r', errors='replace') as f:
-            return f.read().splitlines()
-    except OSError as exc:
-        raise BulkError(f'cannot read the file ({exc.strerror})', str(path)) from None
+def _read_text(path, limit, what):
+    return read_lines(path, limit, what)
 
 
 def _numbers(line, width=16):
@@ -53,7 +50,7 @@ def read_op4(path, expected_shape=None, name=None):
     matrix : ndarray (rows, cols)
     header_name : str
     """
-    lines = _read_text(path)
+    lines = _read_text(path, limits.MATRIX_FILE_BYTES, 'OP4 matrix file')
     i = 0
     while i < len(lines):
         head = lines[i]
@@ -72,6 +69,10 @@ def read_op4(path, expected_shape=None, name=None):
         if ntype not in (1, 2):
             raise BulkError(f'OP4 type {ntype} (complex) is not supported; real only',
                             str(path), f'{mname} NTYPE')
+        if ncol < 1 or nrow < 1 or 8 * nrow * ncol > limits.ARRAY_BYTES:
+            raise BulkError(f'declares a {nrow} x {ncol} matrix; expected at least 1 x 1 and at '
+                            f'most {limits.ARRAY_BYTES // limits.MIB} MB of values',
+                            str(path), f'{mname} header')
         mat = np.zeros((nrow, ncol))
         i += 1
         while True:
@@ -151,7 +152,7 @@ def read_f06(path):
     BulkError
         If a table is missing or inconsistent (naming the file and the table).
     """
-    lines = _read_text(path)
+    lines = _read_text(path, limits.FEM_FILE_BYTES, 'modal f06 file')
     src = str(path)
     echo = []
     in_echo = False

@@ -19,11 +19,13 @@ gravity, load factor, ..., DMI name of the modal trim vector; then trim variable
 of NLSYSM ids over their breakpoints), ``NLSYSM``, ``MLDPRNT``.
 """
 import os
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bulk import BulkError, read_cards, split_sections
+from ..inputs import limits
+from .bulk import BulkError, read_cards, read_lines, split_sections
 
 __all__ = ['ZaeroDeck', 'read_deck', 'Macroelement', 'Spline', 'CoordinateSystem',
            'NonlinearTable', 'read_bulk_file']
@@ -290,15 +292,83 @@ def _nlfltr(card):
                           np.array(rows), np.array(table))
 
 
+#: An ``INCLUDE`` card: the name, then the file (quoted or not) on the same line.
+_INCLUDE = re.compile(r"^INCLUDE(?:\s+|\s*,\s*)(?:'([^']*)'|\"([^\"]*)\"|(\S.*?))\s*$",
+                      re.IGNORECASE)
+
+
 def read_bulk_file(path):
-    """All cards of a file (sections split at CEND / BEGIN BULK when present)."""
-    try:
-        with open(path, 'r', errors='replace') as fh:
-            lines = fh.read().splitlines()
-    except OSError as exc:
-        raise BulkError(f'cannot read the deck ({exc.strerror})', str(path)) from None
+    """All cards of a file (sections split at CEND / BEGIN BULK when present), with the
+    cards of the files its bulk data's ``INCLUDE`` cards name in their place.
+
+    ``INCLUDE file`` (or ``INCLUDE 'file'``, Nastran's form) names a file relative to the
+    folder of the file holding the card; each included file is bulk data only (its own
+    ``INCLUDE`` cards are followed, at most :data:`~aeroservo_sim.inputs.limits.INCLUDE_DEPTH`
+    deep). Each file is a regular file of at most :data:`~aeroservo_sim.inputs.limits.
+    DECK_FILE_BYTES`, and the deck with all it includes at most :data:`~aeroservo_sim.inputs.
+    limits.DECK_TOTAL_BYTES`.
+
+    Raises
+    ------
+    BulkError
+        Naming the file, or the ``INCLUDE`` card and its line for a file it cannot include
+        (missing, unreadable, a folder or device, too large, or including itself).
+    """
+    path = str(path)
+    budget = [limits.DECK_TOTAL_BYTES]
+    lines = _deck_lines(path, budget, 'ZAERO deck')
     executive, case, bulk = split_sections(lines)
-    return executive, case, read_cards(bulk, str(path))
+    return executive, case, _bulk_cards(bulk, path, budget, (os.path.realpath(path),))
+
+
+def _deck_lines(path, budget, what):
+    lines = read_lines(path, limits.DECK_FILE_BYTES, what)
+    budget[0] -= sum(len(ln) + 1 for ln in lines)
+    if budget[0] < 0:
+        raise BulkError(f'the deck with the files it includes is larger than '
+                        f'{limits.DECK_TOTAL_BYTES // limits.MIB} MB, the limit (see the '
+                        'README, "Safety of inputs")', path)
+    return lines
+
+
+def _bulk_cards(numbered, path, budget, chain):
+    """The cards of bulk-data lines ``numbered`` of ``path``, ``INCLUDE`` cards replaced by
+    the cards of the files they name; ``chain`` the real paths of the including files.
+    """
+    cards, segment = [], []
+    for lineno, raw in numbered:
+        text = raw.split('$')[0].rstrip()
+        if text.strip().upper().startswith('ENDDATA'):
+            segment.append((lineno, raw))
+            break
+        if not text.upper().startswith('INCLUDE'):          # the card name from column 1
+            segment.append((lineno, raw))
+            continue
+        cards += read_cards(segment, path)
+        segment = []
+        where = f'INCLUDE (line {lineno})'
+        m = _INCLUDE.match(text)
+        name = next((g for g in m.groups() if g is not None), '') if m else ''
+        if not name.strip():
+            raise BulkError('INCLUDE names no file', path, where)
+        target = os.path.join(os.path.dirname(os.path.abspath(path)), name.strip())
+        if os.path.realpath(target) in chain:
+            raise BulkError(f'{name.strip()!r} includes itself (through {len(chain)} '
+                            'file(s))', path, where)
+        if len(chain) > limits.INCLUDE_DEPTH:
+            raise BulkError(f'INCLUDE nested more than {limits.INCLUDE_DEPTH} deep', path,
+                            where)
+        try:
+            lines = _deck_lines(target, budget, 'included file')
+        except BulkError as exc:
+            raise BulkError(f'cannot include {name.strip()!r}: {exc.message}', path,
+                            where) from None
+        try:
+            cards += _bulk_cards(list(enumerate(lines, start=1)), target, budget,
+                                 chain + (os.path.realpath(target),))
+        except BulkError as exc:                  # the included file's own error, in context
+            raise BulkError(str(exc), path, where) from None
+    return cards + read_cards(segment, path)
 
 
 def read_deck(path, extra_cards=()):

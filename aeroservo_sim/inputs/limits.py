@@ -9,7 +9,9 @@ states, 2.7 kB; the strut-braced wing: 15 coordinates, 4 regions, 158 states, 6 
 """
 
 __all__ = ['MIB', 'MODEL_FILE_BYTES', 'CONTROLLER_FILE_BYTES', 'PARAMETER_FILE_BYTES',
-           'TABLE_FILE_BYTES', 'ARRAY_BYTES', 'BAG_METADATA_BYTES', 'YAML_NODES', 'YAML_DEPTH',
+           'TABLE_FILE_BYTES', 'ARRAY_BYTES', 'BAG_METADATA_BYTES', 'BAG_RECORD_BYTES',
+           'DECK_FILE_BYTES', 'DECK_TOTAL_BYTES', 'INCLUDE_DEPTH', 'FEM_FILE_BYTES',
+           'MATRIX_FILE_BYTES', 'SCHEDULER_TIMEOUT', 'YAML_NODES', 'YAML_DEPTH',
            'INT_DIGITS', 'EXPRESSION_CHARS', 'EXPRESSION_DEPTH', 'NAME_CHARS', 'COORDINATES',
            'REGIONS', 'LAG_ROOTS', 'RFA_ITERATIONS', 'REDUCED_FREQUENCIES', 'SPEEDS',
            'FLUTTER_SCAN_POINTS',
@@ -35,6 +37,29 @@ TABLE_FILE_BYTES = 256 * MIB
 ARRAY_BYTES = 256 * MIB
 #: A bag's metadata.yaml (rosbag2 writes a few kB).
 BAG_METADATA_BYTES = 16 * MIB
+#: One record of an unfinished mcap recording read by the recovery (a chunk, after
+#: decompression, or a message outside chunks): the recorder writes chunks of about 1 MB, so
+#: 256 MB is far above any it writes, and the recovery holds one record at a time.
+BAG_RECORD_BYTES = 256 * MIB
+
+# -- ZAERO / Nastran import (aeroservo_sim.importers), regular files only --
+#: A ZAERO deck (.inp), or a file one of its ``INCLUDE`` cards names: the shipped decks are
+#: 15-18 kB; a deck of 10 000 boxes and 100 modes is a few MB. Read whole as text (about
+#: twice its size in memory), so 64 MB keeps the reading of one file under 200 MB.
+DECK_FILE_BYTES = 64 * MIB
+#: A ZAERO deck with every file its ``INCLUDE`` cards name (each of which is held to
+#: :data:`DECK_FILE_BYTES` too): a file included ten times counts ten times.
+DECK_TOTAL_BYTES = 128 * MIB
+#: ``INCLUDE`` inside an included file: Nastran decks nest two or three levels; deeper is a
+#: loop (a file that includes itself is refused at once).
+INCLUDE_DEPTH = 16
+#: The modal f06 of ``ASSIGN FEM``: the eigenvector tables of 2000 grids and 50 modes are
+#: about 100 MB of text (the shipped one is 180 kB).
+FEM_FILE_BYTES = 256 * MIB
+#: An ASCII OP4 file of ``ASSIGN MATRIX`` (the g-set stiffness): a dense 4000 x 4000 matrix
+#: is 16 M values of 16 characters, 256 MB of text (the shipped 432 x 432 one is 3 MB); the
+#: matrix it declares is also held to :data:`ARRAY_BYTES` before it is allocated.
+MATRIX_FILE_BYTES = 256 * MIB
 
 # -- YAML (aeroservo_sim.inputs.safeyaml) --
 #: Values (scalars, lists, mappings) in one document: 250 000 take ~0.5 s and ~15 MB to read;
@@ -100,5 +125,9 @@ MAX_DT = 0.1
 MAX_SPEED = 1000.0
 #: Points of a ``START:STOP:N`` airspeed or parameter range.
 SCAN_POINTS = 100_000
+#: Wall time [s] to reach a Dask scheduler (``study --scheduler``, ``--scheduler-file``):
+#: the TCP connection and the scheduler's handshake (a scheduler answers within
+#: milliseconds on a LAN, a second over a VPN); ``study --connect-timeout`` changes it.
+SCHEDULER_TIMEOUT = 10.0
 #: Loop delay [steps] of the closed-loop analysis (each adds a state per input).
 ANALYSIS_DELAY = 1000

@@ -51,11 +51,12 @@ _CONSTRUCTOR = _Constructor()
 _SCALARS = _Constructor.yaml_constructors
 
 
-def read_bytes(path, limit, error=InputError, what='file'):
+def read_bytes(path, limit, error=InputError, what='file', regular=False):
     """The bytes of ``path``, refused beyond ``limit`` before they are all read.
 
     A regular file's size is checked first; anything else (``/dev/zero``, a pipe) is read up
-    to ``limit + 1`` bytes. A FIFO is opened without waiting for a writer.
+    to ``limit + 1`` bytes, or with ``regular`` refused at once. A FIFO is opened without
+    waiting for a writer.
 
     Parameters
     ----------
@@ -66,11 +67,15 @@ def read_bytes(path, limit, error=InputError, what='file'):
         The :class:`~aeroservo_sim.inputs.errors.InputError` subclass to raise.
     what : str, optional
         What the file is, for the message (``'model file'``).
+    regular : bool, optional
+        Refuse anything but a regular file (a device, a pipe, a socket), as the importers do:
+        a deck and the files it names are files on disk.
 
     Raises
     ------
     InputError
-        (or ``error``) naming the file: unreadable, a folder, or larger than ``limit``.
+        (or ``error``) naming the file: unreadable, a folder, not a regular file (with
+        ``regular``), or larger than ``limit``.
     """
     path = str(path)
     too_big = (f'the {what} is larger than {limit // limits.MIB} MB, the limit for a '
@@ -83,12 +88,18 @@ def read_bytes(path, limit, error=InputError, what='file'):
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
             raise error(f'cannot read the {what} (it is a folder)', path)
+        if regular and not stat.S_ISREG(st.st_mode):
+            raise error(f'cannot read the {what}: not a regular file (a device, pipe or '
+                        'socket)', path)
         if stat.S_ISREG(st.st_mode) and st.st_size > limit:
             raise error(too_big, path)
         flags = fcntl.fcntl(fd, fcntl.F_GETFL)
         fcntl.fcntl(fd, fcntl.F_SETFL, flags & ~os.O_NONBLOCK)
         with os.fdopen(fd, 'rb', closefd=False) as f:
-            data = f.read(limit + 1)
+            # a regular file: its size (+ 1, to see it grow), not a buffer of the limit
+            data = f.read(st.st_size + 1 if stat.S_ISREG(st.st_mode) else limit + 1)
+            if stat.S_ISREG(st.st_mode) and len(data) > st.st_size:
+                data += f.read(limit + 1 - len(data))
     except OSError as exc:
         raise error(f'cannot read the {what} ({exc.strerror})', path) from None
     finally:

@@ -3,8 +3,11 @@
 For each airspeed, every sub-linear system's continuous and discrete matrices, output
 matrices and the nonlinear-parameter map are computed once and stored in one ``.npz`` file
 (plain arrays, no pickle) with metadata: the model's content hash, dt, the airspeeds and the
-format version. Loading checks the metadata (a JSON object with the fields it needs, each of
-the right type) and every array's shape from its header before reading it; a database of
+format version, and the SHA-256 digest of each airspeed's arrays. Loading checks the
+metadata (a JSON object with the fields it needs, each of the right type), every array's shape
+from its header before reading it, then every airspeed's arrays against their digest (one
+airspeed in memory at a time; again whenever an airspeed is read later), so a file whose
+content was changed after it was written (an array forged with NaN) is refused; a database of
 another dt or format version of the same model is rebuilt (or refused, with ``strict=True``);
 a file that holds another model's database, or no database at all, is refused unless told to
 overwrite it (:meth:`RuntimeDatabase.open`), so nothing already written is lost. Airspeeds
@@ -29,13 +32,14 @@ from ..inputs import limits
 from .discretize import zoh
 from ..inputs.errors import DatabaseError
 from ..inputs.safearrays import npz_array
-from .statespace import (aeroelastic_system, force_column, input_names, parameter_rows,
-                         state_names)
+from .statespace import aeroelastic_system, force_column, input_names, state_names
 
 __all__ = ['SubSystems', 'RuntimeDatabase', 'build_subsystems', 'with_static_load',
            'FORMAT_VERSION']
 
-FORMAT_VERSION = 1
+#: 2: the metadata carries the SHA-256 digest of each airspeed's arrays (``digests``),
+#: checked when they are read; a version-1 file is rebuilt (or refused with ``strict``).
+FORMAT_VERSION = 2
 _ARRAYS = ('A', 'B', 'c', 'Ad', 'Bd', 'cd', 'C', 'D', 'y0', 'Cv')
 
 
@@ -87,12 +91,12 @@ def build_subsystems(model, speed, dt):
         for key, val in (('A', s.A), ('B', s.B), ('c', s.c), ('Ad', Ad), ('Bd', Bd), ('cd', cd),
                          ('C', s.C), ('D', s.D), ('y0', s.y0)):
             parts[key].append(val)
-    arrays = {k: np.ascontiguousarray(np.stack(v)) for k, v in parts.items()}
+    arrays = {k: np.stack(v) for k, v in parts.items()}          # (new, C-contiguous arrays)
+    # the names and the parameter rows are the same in every region: the last system's
     return SubSystems(float(speed), float(dt), model.scheme,
                       [p.breakpoints.copy() for p in model.nonlinear_parameters],
-                      model.grid_shape, Cv=parameter_rows(model), states=state_names(model),
-                      inputs=input_names(model), outputs=[o.name for o in model.outputs],
-                      regions=model.region_names, **arrays)
+                      model.grid_shape, Cv=s.Cv, states=s.states, inputs=s.inputs,
+                      outputs=s.outputs, regions=model.region_names, **arrays)
 
 
 def with_static_load(model, sub, force):
@@ -202,7 +206,9 @@ class RuntimeDatabase:
             with np.load(self._file, allow_pickle=False) as z:
                 if _meta_text(z, self._file) != self._file_meta:
                     raise DatabaseError('changed since it was opened', self._file)
-                arrays = _read_arrays(z, self._stored[key], self.model, self._file)
+                meta = json.loads(self._file_meta)
+                arrays = _read_arrays(z, self._stored[key], self.model, self._file,
+                                      digest=meta['digests'][self._stored[key]])
         except (DatabaseError, OSError, ValueError, zipfile.BadZipFile):
             self._stored.clear()            # the file was replaced: build instead
             return None
@@ -227,11 +233,15 @@ class RuntimeDatabase:
             fd, tmp = tempfile.mkstemp(dir=folder, suffix='.npz.tmp')
             with os.fdopen(fd, 'wb') as f, zipfile.ZipFile(f, 'w', zipfile.ZIP_STORED,
                                                            allowZip64=True) as zf:
-                _write_member(zf, 'meta', np.array(json.dumps(meta)))
+                digests = []
                 for i, key in enumerate(speeds):
                     sub = extra.get(key) or self._sets.get(key) or self._fetch(key)
-                    for name in _ARRAYS:
-                        _write_member(zf, f's{i}_{name}', getattr(sub, name))
+                    arrays = {name: getattr(sub, name) for name in _ARRAYS}
+                    for name, array in arrays.items():
+                        _write_member(zf, f's{i}_{name}', array)
+                    digests.append(_digest(arrays))
+                # (last: the digests are known once the arrays are written, one at a time)
+                _write_member(zf, 'meta', np.array(json.dumps(dict(meta, digests=digests))))
             os.replace(tmp, path)
         except OSError as exc:
             raise DatabaseError(f'cannot write the database ({exc.strerror or exc})',
@@ -387,8 +397,10 @@ def _inspect(path, model, dt):
             if meta['format_version'] == FORMAT_VERSION and meta['model_hash'] == \
                     model.content_hash and meta['dt'] == float(dt):
                 _check_layout(meta, model, path)
-                for i in range(len(meta['speeds'])):       # headers only: shapes, no data
+                for i in range(len(meta['speeds'])):       # headers first: shapes, no data
                     _read_arrays(z, i, model, path, headers_only=True)
+                for i in range(len(meta['speeds'])):       # then the content, one airspeed
+                    _read_arrays(z, i, model, path, digest=meta['digests'][i])   # at a time
     except DatabaseError as exc:
         return _Found('unreadable', exc)
     except Exception as exc:  # noqa: BLE001 - not a numpy archive at all
@@ -446,6 +458,11 @@ def _check_meta(text, path):
     for i, u in enumerate(meta['speeds']):
         if isinstance(u, bool) or not isinstance(u, number) or not (math.isfinite(u) and u > 0):
             raise DatabaseError(f'must be an airspeed > 0, got {u!r}', path, f'meta.speeds[{i}]')
+    digests = meta.get('digests')
+    if not isinstance(digests, list) or len(digests) != len(meta['speeds']) or not all(
+            isinstance(d, str) and len(d) == 64 for d in digests):
+        raise DatabaseError('must be one SHA-256 digest (64 hex digits) per airspeed', path,
+                            'meta.digests')
     return meta
 
 
@@ -466,8 +483,23 @@ def _shapes(model):
             'y0': (nr, no), 'Cv': (npar, ns)}
 
 
-def _read_arrays(z, i, model, path, headers_only=False):
-    """The arrays of the ``i``-th airspeed, each shape-checked from its header first."""
+def _digest(arrays):
+    """SHA-256 (hex) of one airspeed's arrays: each array's name, dtype, shape and bytes (C
+    order), in the order of ``_ARRAYS``.
+    """
+    import hashlib
+    h = hashlib.sha256()
+    for key in _ARRAYS:
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f'{key}:{a.dtype.str}:{a.shape};'.encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _read_arrays(z, i, model, path, headers_only=False, digest=None):
+    """The arrays of the ``i``-th airspeed, each shape-checked from its header first; read,
+    with ``digest``, they must match the digest the metadata carries.
+    """
     shapes = _shapes(model)
     out = {}
     for key in _ARRAYS:
@@ -478,6 +510,14 @@ def _read_arrays(z, i, model, path, headers_only=False):
             npz_array(z, name, path, DatabaseError, shape=shapes[key], kinds='f', load=False)
             continue
         out[key] = npz_array(z, name, path, DatabaseError, shape=shapes[key], kinds='f')
+    if headers_only:
+        return out
+    if digest is not None and _digest(out) != digest:
+        bad = [k for k in _ARRAYS if not np.all(np.isfinite(out[k]))]
+        raise DatabaseError('the arrays do not match the digest in the metadata (changed '
+                            'after they were written'
+                            + (f'; s{i}_{bad[0]} holds NaN or Inf' if bad else '') + ')',
+                            path, f'meta.digests[{i}]')
     return out
 
 

@@ -26,7 +26,11 @@ duplicate keys, at most 16 MB) describes, in SI units:
     ``type: theodorsen`` with ``semichord``, ``elastic_axis`` (a), ``hinge`` (c) and
     ``dofs`` mapping ``plunge``/``pitch``/``flap`` to coordinate names; or ``type: tabulated``
     with ``file`` (.npz, .mat or .yaml holding ``k``, ``Qhh`` and optionally ``Qhg``) and
-    ``reference_length``. ``gust: true`` adds the gust column. ``rfa`` sets ``lag_roots``,
+    ``reference_length``. ``gust: true`` adds the gust column; for Theodorsen,
+    ``gust_model: uniform`` (default: the gust over the whole chord at once) or ``sears``
+    (the gust convected over the chord from the leading edge: Kussner's lift; plunge and
+    pitch only; its fit then holds A1 = A2 = 0 of the gust column unless
+    ``rfa.gust_constraints`` says otherwise). ``rfa`` sets ``lag_roots``,
     ``k_max`` and ``n_k`` (Theodorsen only). ``type: none`` for a structure in vacuum.
     Optional (tabulated): ``verification``, a table file with ``k_verify``, ``Qhh_verify``
     (and ``Qhg_verify``) on a dense grid, against which the fits are verified at load time
@@ -330,6 +334,29 @@ def _coordinates(r, craw):
     return coords
 
 
+#: Relative tolerance of a stiffness matrix's symmetry: ``max |K - K^T|`` at most this times
+#: ``max |K|``. A structural stiffness is symmetric (Maxwell-Betti reciprocity); the
+#: importer's ``Phi^T K Phi`` is symmetric to 1e-15, a matrix typed with four significant
+#: digits to 1e-4 of its largest entry. A non-symmetric K is refused rather than
+#: symmetrized: a transposed or mistyped entry changes the physics, and averaging it with its
+#: mirror would hide the mistake (python-control and scipy refuse a bad matrix too).
+SYMMETRY_RTOL = 1e-3
+
+
+def _check_symmetric(r, A, field, what):
+    """Refuse a matrix that is not symmetric within :data:`SYMMETRY_RTOL`, naming the worst
+    entry.
+    """
+    scale = float(np.max(np.abs(A))) if A.size else 0.0
+    diff = np.abs(A - A.T)
+    worst = float(np.max(diff)) if A.size else 0.0
+    if worst > SYMMETRY_RTOL * scale:
+        i, j = np.unravel_index(int(np.argmax(diff)), A.shape)
+        r.fail(field, f'{what} must be symmetric: [{i}][{j}] = {A[i, j]:.6g} but [{j}][{i}] = '
+                      f'{A[j, i]:.6g} (asymmetry {worst / scale:.3g} of the largest entry; at '
+                      f'most {SYMMETRY_RTOL:g})')
+
+
 def _structure(r, sraw, n):
     """``structure``: M (symmetric positive definite), B (zero if absent) and K, n x n each."""
     s = r.mapping(sraw, 'structure', required=('M', 'K'), allowed={'M', 'B', 'K'})
@@ -340,6 +367,7 @@ def _structure(r, sraw, n):
         r.fail('structure.M', 'mass matrix must be symmetric')
     if np.any(np.linalg.eigvalsh(0.5 * (M + M.T)) <= 0):
         r.fail('structure.M', 'mass matrix must be positive definite')
+    _check_symmetric(r, K, 'structure.K', 'stiffness matrix')
     return M, B, K
 
 
@@ -541,11 +569,14 @@ def _regions(r, rraw, names, shape, n_cells, M, B, K):
             r.fail(field_ + '.cell', f'cell {cell} is already region {seen[flat]!r}')
         name = r.text(reg['name'], field_ + '.name')
         seen[flat] = name
+        if 'K' in reg:
+            region_K = r.matrix(reg['K'], field_ + '.K', n)
+            _check_symmetric(r, region_K, field_ + '.K', 'stiffness matrix')
         regions[flat] = Region(
             name, tuple(cell),
             r.matrix(reg['M'], field_ + '.M', n) if 'M' in reg else M,
             r.matrix(reg['B'], field_ + '.B', n) if 'B' in reg else B,
-            r.matrix(reg['K'], field_ + '.K', n) if 'K' in reg else K,
+            region_K if 'K' in reg else K,
             r.by_coordinate(reg.get('offset_force') or {}, field_ + '.offset_force', names))
     missing = [list(np.unravel_index(i, shape)) for i, x in enumerate(regions) if x is None]
     if missing:
@@ -589,8 +620,8 @@ def _aerodynamics(r, a, names, base_dir):
     from ..aero.fits import fit_forces
     from ..aero.rfa import default_lag_roots
     r.mapping(a, 'aerodynamics', allowed={'type', 'semichord', 'elastic_axis', 'hinge', 'dofs',
-                                          'gust', 'rfa', 'file', 'reference_length',
-                                          'verification', 'fit_report'})
+                                          'gust', 'gust_model', 'rfa', 'file',
+                                          'reference_length', 'verification', 'fit_report'})
     kind = a.get('type', 'none')
     if kind == 'none':
         return Aerodynamics('none', 1.0), b''
@@ -599,6 +630,9 @@ def _aerodynamics(r, a, names, base_dir):
                         allowed={'lag_roots', 'k_max', 'n_k', 'method', 'constraints',
                                  'gust_constraints', 'gust_lag_roots', 'iterations'})
     extra = b''
+    if 'gust_model' in a and kind != 'theodorsen':
+        r.fail('aerodynamics.gust_model', 'needs type: theodorsen (a table brings its own gust '
+                                          'column)')
     if kind == 'theodorsen':
         k, Q, Qg, ref, k_max = _theodorsen_table(r, a, rfa_cfg, names)
     elif kind == 'tabulated':
@@ -616,6 +650,11 @@ def _aerodynamics(r, a, names, base_dir):
     if gust and Qg is None:
         r.fail('aerodynamics.gust', 'gust: true needs a gust column Qhg in the table')
     method, constraints, gust_constraints, iterations = _rfa_choice(r, rfa_cfg)
+    if a.get('gust_model') == 'sears' and gust_constraints is None:
+        # Sears' function is bounded and vanishes as k grows (Kussner's psi(0) = 0): no
+        # p or p^2 term, which would make a sharp-edged gust an impulse
+        from ..aero.rfa import Constraints
+        gust_constraints = Constraints(da0=1, da1=-1, da2=-1)
     gust_roots = None
     if 'gust_lag_roots' in rfa_cfg:
         gust_roots = rfa_cfg['gust_lag_roots']
@@ -629,6 +668,8 @@ def _aerodynamics(r, a, names, base_dir):
     except ValueError as exc:
         r.fail('aerodynamics.rfa', str(exc))
     settings = {'lag_roots': list(map(float, roots)), 'k_max': float(k_max), 'method': method}
+    if 'gust_model' in a:
+        settings['gust_model'] = a['gust_model']
     if constraints is not None:
         settings['constraints'] = constraints.as_dict()
     if gust_constraints is not None:
@@ -713,7 +754,7 @@ def _theodorsen_table(r, a, rfa_cfg, names):
     T. Theodorsen, "General theory of aerodynamic instability and the mechanism of flutter",
     NACA Report 496, 1935.
     """
-    from ..aero.theodorsen import AirfoilGeometry, airfoil_gaf
+    from ..aero.theodorsen import GUST_MODELS, AirfoilGeometry, airfoil_gaf
     r.mapping(a, 'aerodynamics', required=('semichord', 'elastic_axis', 'dofs'))
     b = r.number(a['semichord'], 'aerodynamics.semichord', positive=True)
     ea = r.number(a['elastic_axis'], 'aerodynamics.elastic_axis')
@@ -746,7 +787,15 @@ def _theodorsen_table(r, a, rfa_cfg, names):
                                        f'{limits.ARRAY_BYTES // limits.MIB} MB')
     k = np.linspace(0.0, k_max, n_k)
     present = [t for t in theo if t is not None]
-    Qs, Qgs = airfoil_gaf(k, geom, present)
+    gust_model = a.get('gust_model', 'uniform')
+    if gust_model not in GUST_MODELS:
+        r.fail('aerodynamics.gust_model', f'must be one of {list(GUST_MODELS)}, got '
+                                          f'{gust_model!r}')
+    if gust_model == 'sears' and 'flap' in dofs:
+        r.fail('aerodynamics.gust_model', "'sears' gives plunge and pitch forces only (the "
+                                          "flap hinge moment of a penetrating gust is not "
+                                          "modelled); use 'uniform' with a flap")
+    Qs, Qgs = airfoil_gaf(k, geom, present, gust_model)
     # embed in the model's coordinates (coordinates without aerodynamics get zeros)
     pos = [i for i, t in enumerate(theo) if t is not None]
     Q = np.zeros((k.size, len(names), len(names)), complex)
@@ -778,7 +827,9 @@ def _read_gaf_table(path, n, names=('k', 'Qhh', 'Qhg')):
 
     Every array is checked before it is used: numbers (not text, records or a MATLAB cell
     array), finite, ``k`` a non-empty vector of at most ``REDUCED_FREQUENCIES`` values,
-    ``Qhh`` exactly (n_k, n, n) and ``Qhg`` exactly (n_k, n, 1) (or (n_k, n)).
+    ``Qhh`` exactly (n_k, n, n) and ``Qhg`` exactly (n_k, n, 1); only a .mat file may hold
+    ``k`` as a 1 x n_k or n_k x 1 matrix and ``Qhg`` as (n_k, n) (MATLAB has no 1-D arrays and
+    drops trailing singleton dimensions).
     """
     ext = os.path.splitext(path)[1].lower()
     if ext not in ('.npz', '.mat', '.yaml', '.yml'):
@@ -809,31 +860,34 @@ def _read_gaf_table(path, n, names=('k', 'Qhh', 'Qhg')):
                              label[key])
         data[key] = arr
     k = data['k']
-    if k.ndim > 2 or (k.ndim == 2 and 1 not in k.shape):
-        raise ModelError(f'must be a vector of reduced frequencies, got shape {k.shape}', path,
-                         label['k'])
+    matlab = ext == '.mat'              # MATLAB has no 1-D arrays: a row or a column vector
+    if k.ndim != 1 and not (matlab and k.ndim == 2 and 1 in k.shape):
+        raise ModelError(f'must be a vector of reduced frequencies (shape (n_k,)'
+                         f'{", or 1 x n_k or n_k x 1 in a .mat file" if matlab else ""}), got '
+                         f'shape {k.shape}', path, label['k'])
     k = k.astype(float).ravel()
     if k.size == 0:
         raise ModelError('is empty: the table needs reduced frequencies', path, label['k'])
     if k.size > limits.REDUCED_FREQUENCIES:
         raise ModelError(f'has {k.size} reduced frequencies; at most '
                          f'{limits.REDUCED_FREQUENCIES}', path, label['k'])
-    Q = _table_shape(data['Qhh'], (k.size, n, n), path, label['Qhh'])
-    Qg = (_table_shape(data['Qhg'], (k.size, n, 1), path, label['Qhg']) if 'Qhg' in data
-          else None)
+    Q = _table_shape(data['Qhh'], (k.size, n, n), path, label['Qhh'], matlab)
+    Qg = (_table_shape(data['Qhg'], (k.size, n, 1), path, label['Qhg'], matlab)
+          if 'Qhg' in data else None)
     for key, arr in (('k', k), ('Qhh', Q), ('Qhg', Qg)):
         if arr is not None and not np.all(np.isfinite(arr)):
             raise ModelError('contains NaN or Inf', path, label[key])
     return k, Q, Qg, blob
 
 
-def _table_shape(arr, shape, path, key):
-    """``arr`` as a complex array of exactly ``shape``; MATLAB's dropped trailing singleton
-    dimensions (a (n_k, n, 1) array reads as (n_k, n)) are restored, nothing is cut off.
+def _table_shape(arr, shape, path, key, matlab=False):
+    """``arr`` as a complex array of exactly ``shape``; in a .mat file (``matlab``) MATLAB's
+    dropped trailing singleton dimensions (a (n_k, n, 1) array reads as (n_k, n)) are
+    restored, nothing is cut off. An .npz or .yaml table has the exact shape.
     """
     def trimmed(s):
         s = tuple(s)
-        while len(s) > 2 and s[-1] == 1:
+        while matlab and len(s) > 2 and s[-1] == 1:
             s = s[:-1]
         return s
     if arr.shape != shape and trimmed(arr.shape) != trimmed(shape):

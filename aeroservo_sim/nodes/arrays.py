@@ -38,13 +38,13 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
-from ..runtime.cdr import STEP_TAG, sim_time_parts   # STEP_TAG: the step tag's label prefix
+from ..runtime.cdr import RUN_TAG, STEP_TAG, sim_time_parts   # the tags' label prefixes
 
 __all__ = ['make_array', 'set_step_tag', 'step_tag', 'set_data', 'labels_from_msg',
            'array_from_msg', 'all_finite', 'sim_time_msg']
 
 
-def make_array(values, labels=None, *, tagged=False):
+def make_array(values, labels=None, *, tagged=False, run_id=None):
     """Build a Float64MultiArray whose single layout dimension names its channels.
 
     Parameters
@@ -57,6 +57,8 @@ def make_array(values, labels=None, *, tagged=False):
     tagged : bool, optional
         Add the unit dimension of the lockstep step tag (``'step=0'``; see
         :func:`set_step_tag`).
+    run_id : str, optional
+        Add the last, unit dimension of the run tag (``'run=<id>'``).
 
     Returns
     -------
@@ -83,6 +85,8 @@ def make_array(values, labels=None, *, tagged=False):
     dims = [MultiArrayDimension(label=label, size=data.size, stride=data.size)]
     if tagged:
         dims.append(MultiArrayDimension(label=f'{STEP_TAG}0', size=1, stride=1))
+    if run_id:
+        dims.append(MultiArrayDimension(label=f'{RUN_TAG}{run_id}', size=1, stride=1))
     msg = Float64MultiArray(layout=MultiArrayLayout(dim=dims, data_offset=0))
     set_data(msg, data)
     return msg
@@ -97,10 +101,13 @@ def set_step_tag(msg, k):
 def step_tag(msg):
     """Return the lockstep step tag of a Float64MultiArray, or None if it has none.
 
-    A tag is a second layout dimension of size 1 labelled ``'step=<k>'`` with k >= 0; anything
+    A tag is a second layout dimension of size 1 labelled ``'step=<k>'`` with k >= 0 (the run
+    tag may follow, :mod:`aeroservo_sim.runtime.cdr`); anything
     else (no second dimension, another label, a malformed number) counts as untagged.
     """
     dims = msg.layout.dim
+    if len(dims) == 3 and dims[2].label.startswith(RUN_TAG):
+        dims = dims[:2]                           # the run tag follows
     if len(dims) != 2:
         return None
     label = dims[1].label

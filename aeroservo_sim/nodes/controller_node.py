@@ -30,7 +30,7 @@ from std_srvs.srv import Trigger
 from ..engine.controllers import Channels, ControllerError, load_controller, step_law
 from ..inputs.errors import InputError
 from ..runtime.parameters import CONTROLLER
-from ..runtime.runs import RunFilter
+from ..runtime.runs import MAX_MESSAGE_BYTES, Admission, RunFilter
 from . import qos
 from ..runtime.cdr import ArrayEncoder, ArrayReader
 from .arrays import all_finite
@@ -87,7 +87,8 @@ class ControllerNode(Node):
                                                  self.params['sensors_topic'],
                                                  self._on_sensors, measurement, raw=True)
             self._reliability = reliability
-        if self.info is not None and (n_y, n_u, dt) == self._shape:
+        if self.info is not None and (n_y, n_u, dt) == self._shape \
+                and self._reader.run_id == (self._runs.run_id or None):
             return
         try:
             self.controller = load_controller(self.params['controller'], n_y, n_u, dt,
@@ -100,8 +101,11 @@ class ControllerNode(Node):
         self.controller.reset()
         self.info, self._shape, self.dt = info, (n_y, n_u, dt), dt
         # commands go out serialized (cdr.py), in nodes.arrays.make_array's layout
-        self._encoder = ArrayEncoder(input_names, n_u)
-        self._reader = ArrayReader(sensor_names, n_y)      # (any other layout is read too)
+        # ... carrying the run (cdr.run_dimension); sensors of another run are kept out
+        run = self._runs.run_id
+        self._encoder = ArrayEncoder(input_names, n_u, run)
+        self._reader = ArrayReader(sensor_names, n_y, run)  # (any other layout is read too)
+        self._admission = Admission(run, self._runs.fixed)
         self._last = None               # the last command sent (CDR bytes)
         self._last_tag = None
         self.get_logger().info(f'controller {self.params["controller"]!r}: {n_y} sensors -> '
@@ -111,11 +115,20 @@ class ControllerNode(Node):
     def _on_sensors(self, raw):
         if self.controller is None:
             return
+        topic = self.params['sensors_topic']
+        if len(raw) > MAX_MESSAGE_BYTES:             # refused before it is decoded
+            self._admission.refuse(topic, why='too large')
+            return
         try:
-            y, tag = self._reader.read(raw)  # a read-only view of the received bytes
+            y, tag, run = self._reader.read_run(raw)  # a read-only view of the received bytes
         except ValueError as exc:
             y, tag, why = None, None, f'malformed ({exc})'
         else:
+            if not self._admission.accept(topic, run):      # another graph's plant
+                self.get_logger().warning(
+                    f'kept out sensors of another run ({run!r}; {self._admission.total} so '
+                    'far)', throttle_duration_sec=1.0)
+                return
             why = f'{len(y)} values' if len(y) != self._shape[0] else 'NaN or Inf'
         if y is None or len(y) != self._shape[0] or not all_finite(y):
             self.rejected += 1

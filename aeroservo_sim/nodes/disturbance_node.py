@@ -59,7 +59,6 @@ class DisturbanceNode(Node):
         self.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA)
         self.create_service(Trigger, '~/fire_gust', self._srv_fire)
-        self._gust_msg = make_array(np.zeros(3), ['w', 'w_dot', 'w_ddot'])
         self._seen_clock = False
         if self.schedule and not self._needs_inputs():
             self._publish_schedule()
@@ -166,14 +165,14 @@ class DisturbanceNode(Node):
             total = np.zeros(3)
             for g in gusts:
                 total += np.array([float(np.asarray(v)) for v in g.sample(t)])
-            self._gust_msg.data = total.tolist()
-            self.pub_gust.publish(self._gust_msg)
+            msg = make_array(total, ['w', 'w_dot', 'w_ddot'], run_id=self._runs.run_id)
+            self.pub_gust.publish(msg)
         pilots = [d for d in self.made if d.kind != 'gust']
         if pilots and self.inputs:
             u = np.zeros(len(self.inputs))
             for d in pilots:
                 u[self.inputs.index(d.channel)] += float(d.sample(t))
-            self.pub_pilot.publish(make_array(u, self.inputs))
+            self.pub_pilot.publish(make_array(u, self.inputs, run_id=self._runs.run_id))
 
     def _srv_fire(self, request, response):
         p = self.params

@@ -36,16 +36,18 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.parameter import Parameter
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from ..inputs.errors import InputError
 from ..runtime import lockstep as ls
-from ..runtime.cdr import ArrayReader
+from ..runtime.cdr import ArrayReader, decode_array
 from ..runtime.parameters import PLANT, PlantConfig
 from ..runtime.plant import PlantCore
+from ..runtime.runs import MAX_MESSAGE_BYTES
 from . import qos
-from .arrays import all_finite, array_from_msg
+from .arrays import all_finite
 from .params import apply_node_scheduling, declare_all
 from .plant_drivers import make_driver
 from .plant_publishers import PlantPublishers
@@ -141,7 +143,8 @@ class PlantNode(LifecycleNode):
             best_effort=cfg.lockstep_reliability == 'best_effort',
             max_timeouts=cfg.max_timeouts)
         # commands in the layout the controller node writes them (others are read as well)
-        self._cmd_reader = ArrayReader(','.join(i.name for i in core.model.inputs), core.nc)
+        self._cmd_reader = ArrayReader(','.join(i.name for i in core.model.inputs), core.nc,
+                                       core.run_id)
         # -- publishers and subscriptions ---------------------------------------------------
         self.out = PlantPublishers(self, cfg, core, self._own)
         self._subscribe(cfg)
@@ -206,12 +209,15 @@ class PlantNode(LifecycleNode):
             Float64MultiArray, t['command_topic'], self._on_command,
             qos.for_mode(cfg.mode, 'command', cfg.lockstep_reliability), raw=True,
             qos_overriding_options=override()))
+        # raw as well: a message's size is checked before it is decoded (runs.MAX_MESSAGE_BYTES)
         self._own(self.create_subscription(Float64MultiArray, t['pilot_topic'], self._on_pilot,
-                                           qos.COMMAND, qos_overriding_options=override()))
+                                           qos.COMMAND, raw=True,
+                                           qos_overriding_options=override()))
         self._own(self.create_subscription(Float64MultiArray, t['gust_topic'], self._on_gust,
-                                           qos.COMMAND, qos_overriding_options=override()))
+                                           qos.COMMAND, raw=True,
+                                           qos_overriding_options=override()))
         self._own(self.create_subscription(String, t['schedule_topic'], self._on_schedule,
-                                           qos.METADATA))
+                                           qos.METADATA, raw=True))
         self._own(self.create_service(Trigger, '~/reset', self._srv_reset))
         self._own(self.create_service(SetBool, '~/pause', self._srv_pause))
         self._own(self.create_service(Trigger, '~/step', self._srv_step))
@@ -246,27 +252,63 @@ class PlantNode(LifecycleNode):
                 raise
 
     # -- callbacks ----------------------------------------------------------------------------
-    def _reject(self, topic, reason):
-        """Count a bad message and warn (at most once a second per topic)."""
-        self.core.counters['rejected'] += 1
+    def _reject(self, topic, reason, count=True):
+        """Count a bad message and warn (at most once a second per topic); ``count`` false:
+        counted already (kept out of the run, ``core.admission``).
+        """
+        if count:
+            self.core.counters['rejected'] += 1
         now = time.monotonic()
         if now - self._last_warning.get(topic, -1e9) >= 1.0:
             self._last_warning[topic] = now
-            self.get_logger().warning(f'rejected a message on {topic}: {reason} '
-                                      f'({self.core.counters["rejected"]} rejected so far)')
+            self.get_logger().warning(
+                f'rejected a message on {topic}: {reason} ({self.core.counters["rejected"]} '
+                f'rejected, {self.core.admission.total} kept out so far)')
+
+    def _admitted(self, topic, raw, run_id=False):
+        """False (counted, named, warned) for a message too large to decode, or, given its
+        ``run_id``, of another run or none in a run started by ``aeroservo-sim run``.
+        """
+        admission = self.core.admission
+        if run_id is False:
+            if len(raw) <= MAX_MESSAGE_BYTES:
+                return True
+            admission.refuse(topic, why='too large')
+            reason = f'{len(raw)} bytes, at most {MAX_MESSAGE_BYTES}'
+        elif admission.accept(topic, run_id):
+            return True
+        else:
+            reason = f'not of this run ({"run " + run_id if run_id else "no run id"})'
+        self._reject(topic, f'kept out: {reason}', count=False)
+        return False
+
+    def _read_array(self, topic, raw, n, reader=None):
+        """The values and step tag of a raw Float64MultiArray of this run with ``n`` finite
+        values, or None (rejected and counted).
+        """
+        if not self._admitted(topic, raw):
+            return None
+        try:
+            values, tag, run_id = (reader.read_run(raw) if reader is not None
+                                   else decode_array(raw, run=True))
+        except ValueError as exc:
+            self._reject(topic, f'malformed message: {exc}')
+            return None
+        if not self._admitted(topic, raw, run_id):
+            return None
+        if len(values) != n or not all_finite(values):
+            self._reject(topic, f'expected {n} finite value(s), got {len(values)}'
+                                f'{"" if len(values) != n else " containing NaN or Inf"}')
+            return None
+        return values, tag
 
     @ends_quietly
     def _on_command(self, raw):
-        topic, nc = self.cfg.topics['command_topic'], self.core.nc
-        try:
-            u, tag = self._cmd_reader.read(raw)    # a read-only view of the received bytes
-        except ValueError as exc:
-            self._reject(topic, f'malformed message: {exc}')
+        read = self._read_array(self.cfg.topics['command_topic'], raw, self.core.nc,
+                                self._cmd_reader)     # a read-only view of the received bytes
+        if read is None:
             return
-        if len(u) != nc or not all_finite(u):
-            self._reject(topic, f'expected {nc} finite value(s), got {len(u)}'
-                                f'{"" if len(u) != nc else " containing NaN or Inf"}')
-            return
+        u, tag = read
         if self.lockstep and self.protocol.command(tag, self.sim.k) == ls.DUPLICATE:
             return
         if not self.lockstep and tag is not None:
@@ -275,37 +317,39 @@ class PlantNode(LifecycleNode):
         if self.lockstep and self.protocol.should_step(self.core.paused):
             self.driver.step()
 
-    def _on_pilot(self, msg):
-        u = array_from_msg(msg, self.core.nc)
-        if u is None:
-            self._reject(self.cfg.topics['pilot_topic'],
-                         f'expected {self.core.nc} finite values')
-            return
-        self.core.pilot = u
+    @ends_quietly
+    def _on_pilot(self, raw):
+        read = self._read_array(self.cfg.topics['pilot_topic'], raw, self.core.nc)
+        if read is not None:
+            self.core.pilot = read[0].copy()
 
-    def _on_gust(self, msg):
-        g = array_from_msg(msg, 3)
-        if g is None or not self.core.has_gust:
-            self._reject(self.cfg.topics['gust_topic'],
-                         'expected 3 finite values (w, w_dot, w_ddot)' if self.core.has_gust
-                         else 'the model has no gust input')
+    @ends_quietly
+    def _on_gust(self, raw):
+        read = self._read_array(self.cfg.topics['gust_topic'], raw, 3)  # (w, w_dot, w_ddot)
+        if read is None:
             return
-        self.core.gust = g
+        if not self.core.has_gust:
+            self._reject(self.cfg.topics['gust_topic'], 'the model has no gust input')
+            return
+        self.core.gust = read[0].copy()
 
-    def _on_schedule(self, msg):
-        """The disturbances known in advance (disturbance_node, delivery: schedule)."""
+    @ends_quietly
+    def _on_schedule(self, raw):
+        """The disturbances known in advance (disturbance_node, delivery: schedule): of this
+        run only (a schedule without a run id is foreign to a run of ``aeroservo-sim run``),
+        every entry checked before any is used (``PlantCore.set_schedule``).
+        """
         topic = self.cfg.topics['schedule_topic']
+        if self.core is None or not self._admitted(topic, raw):
+            return
         try:
-            data = json.loads(msg.data)
-            run_id, specs = data.get('run_id'), data['disturbances']
+            data = json.loads(deserialize_message(raw, String).data)
+            run_id, specs = data.get('run_id') or None, data['disturbances']
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             self._reject(topic, f'not a schedule ({exc!r})')
             return
         with self.lock:
-            if self.core is None:
-                return
-            if run_id not in (None, '', self.core.run_id):
-                self._reject(topic, f'a schedule of another run ({run_id!r})')
+            if self.core is None or not self._admitted(topic, raw, run_id):
                 return
             try:
                 self.core.set_schedule(specs)

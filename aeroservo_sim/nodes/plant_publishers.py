@@ -77,10 +77,12 @@ class PlantPublishers:
         # carry the step index they belong to (nodes.arrays.step_tag).
         model, sub = core.model, self.sim.sub
         self._tag_steps = cfg.mode != 'freerun'
-        self._enc_sensors = ArrayEncoder(','.join(sub.outputs), len(sub.outputs))
+        # ... and every one its run (cdr.run_dimension): a second graph on the domain keeps out
+        run = core.run_id
+        self._enc_sensors = ArrayEncoder(','.join(sub.outputs), len(sub.outputs), run)
         self._enc_params = ArrayEncoder(','.join(q.name for q in model.nonlinear_parameters),
-                                        len(sub.Cv))
-        self._enc_state = ArrayEncoder(','.join(sub.states), sub.n_states)
+                                        len(sub.Cv), run)
+        self._enc_state = ArrayEncoder(','.join(sub.states), sub.n_states, run)
         self._sensors_raw = None           # the last sensors sent (resent as they are)
 
     def info(self):

@@ -59,7 +59,8 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from ..inputs.errors import InputError
 from ..runtime.parameters import RECORDER
 from ..runtime.recording import RecorderConfig
-from ..runtime.runs import RunFilter
+from ..runtime.cdr import decode_array, run_dimension
+from ..runtime.runs import Admission, RunFilter
 from ..vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR as SIDECAR, STORAGES
 from . import qos
 from .params import declare_all
@@ -190,6 +191,9 @@ class RecorderNode(Node):
         self.state = 'waiting'
         self._ready_since = None
         self._runs = RunFilter(cfg.run_id)
+        # messages of another graph on the domain are kept out, counted and named (_of_run)
+        self._admission = Admission(cfg.run_id, bool(cfg.run_id))
+        self._run_dim = run_dimension(cfg.run_id)
         topics = _recorded_topics(cfg)
         self._open_bag(topics)
         # -- subscriptions (raw CDR bytes straight into the writer) and recorder_status -----
@@ -248,7 +252,11 @@ class RecorderNode(Node):
                 callback = self._clock_callback(conn)
             elif key == 'info_topic':
                 callback = self._info_callback(conn)
-            else:
+            elif msg_type is Float64MultiArray:
+                callback = self._writer_callback(conn, write, now, self._array_of_run)
+            elif key in ('status_topic', 'schedule_topic'):
+                callback = self._writer_callback(conn, write, now, self._json_of_run)
+            else:       # region (Int32): nothing in the message says its run
                 callback = self._writer_callback(conn, write, now)
             sub = self.create_subscription(msg_type, name, callback,
                                            _deep(profile, self.cfg.history_depth), raw=True)
@@ -259,15 +267,53 @@ class RecorderNode(Node):
     def _resolve(self, topic):
         return self.resolve_topic_name(topic)
 
-    def _writer_callback(self, conn, write, now):
-        """Write the raw message, stamped with sim time (the latest /clock) or the system clock."""
-        if self.cfg.sim_time:
+    def _writer_callback(self, conn, write, now, of_run=None):
+        """Write the raw message, stamped with sim time (the latest /clock) or the system clock;
+        with ``of_run``, only a message that ``of_run(topic, data)`` says is the run's.
+        """
+        topic, sim_time = conn.topic, self.cfg.sim_time
+        if of_run is None:
             def on_message(data):
-                write(conn, self.stamp, data)
+                write(conn, self.stamp if sim_time else now(), data)
         else:
             def on_message(data):
-                write(conn, now(), data)
+                if of_run(topic, data):
+                    write(conn, self.stamp if sim_time else now(), data)
         return on_message
+
+    def _array_of_run(self, topic, data):
+        """A Float64MultiArray of this run: its last layout dimension is the run's tag
+        (a byte search, ~0.3 us; the run a foreign one carried is read for its name).
+        """
+        if not self._follow():
+            return True
+        if data.find(self._run_dim, 8) > 0:
+            return True
+        try:
+            run_id = decode_array(data, run=True)[2]
+        except ValueError:
+            run_id = None
+        return self._admission.accept(topic, run_id)
+
+    def _follow(self):
+        """False while a recorder started by hand has heard no plant yet (it takes all);
+        else its run (given, or the plant's it follows) is the admission's.
+        """
+        admission = self._admission
+        if not admission.fixed and admission.run_id != self._runs.run_id:
+            admission.run_id = self._runs.run_id
+            self._run_dim = run_dimension(admission.run_id)
+        return admission.run_id is not None
+
+    def _json_of_run(self, topic, data):
+        """A JSON message (status, schedule) whose ``run_id`` is this run's."""
+        if not self._follow():
+            return True
+        try:
+            run_id = json.loads(deserialize_message(data, String).data).get('run_id') or None
+        except (ValueError, TypeError, AttributeError):
+            run_id = None
+        return self._admission.accept(topic, run_id)
 
     def _clock_callback(self, conn):
         write = self.writer.write
@@ -284,18 +330,20 @@ class RecorderNode(Node):
 
     def _info_callback(self, conn):
         def on_info(data):
-            self.writer.write(conn, self.stamp if self.cfg.sim_time else time.time_ns(), data)
             try:
                 info = json.loads(deserialize_message(data, String).data)
                 run_id = info.get('run_id')
             except (ValueError, TypeError, AttributeError) as exc:
                 self.get_logger().warning(f'plant_info is not a JSON object: {exc}')
+                self._admission.refuse(conn.topic, why='not JSON')
                 return
             publishers = self.count_publishers(self._resolve(self.cfg.topics['info_topic']))
             if not self._runs.accept(run_id, publishers):
+                self._admission.refuse(conn.topic, run_id)
                 self.get_logger().warning(f'ignored the plant_info of another run ({run_id!r}): '
                                           'the metadata stay those of this run')
                 return
+            self.writer.write(conn, self.stamp if self.cfg.sim_time else time.time_ns(), data)
             self.plant_info = info
             self._write_custom()
             self.get_logger().info(f'plant_info: model {self.plant_info.get("model")!r}, '
@@ -325,7 +373,7 @@ class RecorderNode(Node):
                 'output': self.cfg.output, 'storage': self.cfg.storage,
                 'mode': self.cfg.mode, 'sim_time_ns': self.stamp,
                 'matched': {name: sub.get_publisher_count() for name, sub in self._required},
-                'counts': self.counts()}
+                'counts': self.counts(), 'kept_out': self._admission.report()}
 
     def _publish_status(self):
         if not self._closed:
@@ -382,13 +430,16 @@ class RecorderNode(Node):
         self._closed = True
         counts = self.counts()
         self.writer.set_custom_data(CUSTOM_PREFIX + 'recorder', json.dumps(
-            {'counts': counts, 'closed_wall_time': time.time()}))
+            {'counts': counts, 'closed_wall_time': time.time(),
+             'kept_out': self._admission.report()}))
         t0 = time.perf_counter()
         self.writer.close()
         # print, not the ROS logger: the context is shut down by now (no /rosout)
         print(f'[recorder_node] bag closed in {1e3 * (time.perf_counter() - t0):.0f} ms: '
               f'{self.cfg.output}, {sum(counts.values())} messages ('
-              + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')',
+              + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')'
+              + (f'; kept out {self._admission.total} of other runs' if self._admission.total
+                 else ''),
               file=sys.stderr, flush=True)
 
     def destroy_node(self):

@@ -23,12 +23,15 @@ import struct
 
 import numpy as np
 
-__all__ = ['ArrayEncoder', 'ArrayReader', 'STEP_TAG', 'decode_array', 'encode_clock',
-           'encode_int32', 'sim_time_parts']
+__all__ = ['ArrayEncoder', 'ArrayReader', 'RUN_TAG', 'STEP_TAG', 'decode_array',
+           'encode_clock', 'encode_int32', 'run_dimension', 'sim_time_parts']
 
 #: Label prefix of the lockstep step tag (the second layout dimension; see nodes.arrays).
 STEP_TAG = 'step='
 _STEP_TAG = STEP_TAG.encode()
+#: Label prefix of the run tag (the last layout dimension of a run's messages; nodes.arrays).
+RUN_TAG = 'run='
+_RUN_TAG = RUN_TAG.encode()
 
 _LE = b'\x00\x01\x00\x00'          # CDR little endian encapsulation, options 0
 _U32 = struct.Struct('<I')
@@ -47,12 +50,21 @@ def _string(text, offset):
     return out + b'\x00' * pad, end + pad
 
 
+def run_dimension(run_id):
+    """CDR bytes of the run tag's layout dimension (``'run=<id>'``, size 1, stride 1); b''
+    for no run. A dimension starts 4-aligned and ends so: its bytes do not depend on where.
+    """
+    if not run_id:
+        return b''
+    return _string(f'{RUN_TAG}{run_id}', 0)[0] + _UNIT_DIM_TAIL
+
+
 class ArrayEncoder:
     """Serialize ``Float64MultiArray`` messages of fixed channel names and length.
 
     The layout is the one of :func:`~aeroservo_sim.nodes.arrays.make_array`: one dimension
-    labelled with the channel names, and with ``tag`` a second, unit dimension labelled
-    ``'step=<k>'``.
+    labelled with the channel names, with ``tag`` a second, unit dimension labelled
+    ``'step=<k>'``, and with ``run_id`` a last, unit dimension labelled ``'run=<id>'``.
 
     Parameters
     ----------
@@ -60,21 +72,25 @@ class ArrayEncoder:
         ``dim[0].label`` (channel names joined by ``','``).
     n : int
         Number of values.
+    run_id : str, optional
+        The run the messages belong to (empty: none).
     """
 
-    def __init__(self, label, n):
+    def __init__(self, label, n, run_id=''):
         self.n = int(n)
         self._values = struct.Struct(f'<{self.n}d')
         dim0, offset = _string(label, 4)
         dim0 += struct.pack('<II', self.n, self.n)
         offset += 8
         self._offset = offset                      # after dim[0], relative to the body
+        self._run = run = run_dimension(run_id)
         count = _U32.pack(self.n)
-        # untagged: dims = 1, dim[0], data_offset, data count, padding to 8 for the doubles
-        plain_end = offset + 8
-        self._plain = (_LE + _U32.pack(1) + dim0 + _U32.pack(0) + count
+        # untagged: dims, dim[0], [run], data_offset, data count, padding to 8 for the doubles
+        plain_end = offset + len(run) + 8
+        ndim = 1 + bool(run)
+        self._plain = (_LE + _U32.pack(ndim) + dim0 + run + _U32.pack(0) + count
                        + b'\x00' * (-plain_end % 8))
-        self._tagged_head = _LE + _U32.pack(2) + dim0
+        self._tagged_head = _LE + _U32.pack(ndim + 1) + dim0
         self._count = count
 
     def _after_tag(self, text_length):
@@ -82,8 +98,9 @@ class ArrayEncoder:
         alignment padding), and the size of the whole message.
         """
         end = self._offset + 4 + text_length
-        at = end + -end % 4                    # size, stride, data_offset, data count
-        return 4 + at, 4 + at + 16 + -(at + 16) % 8 + 8 * self.n
+        at = end + -end % 4                    # size, stride, [run], data_offset, data count
+        tail = 16 + len(self._run)
+        return 4 + at, 4 + at + tail + -(at + tail) % 8 + 8 * self.n
 
     def encode(self, values, tag=None):
         """CDR bytes of the message with ``values`` (a sequence of n floats) and a step tag.
@@ -101,9 +118,9 @@ class ArrayEncoder:
         text = b'%s%d\x00' % (_STEP_TAG, tag)
         end = self._offset + 4 + len(text)
         pad = -end % 4
-        end += pad + 16                 # size, stride, data_offset, data count
+        end += pad + 16 + len(self._run)    # size, stride, [run], data_offset, data count
         return b''.join((self._tagged_head, _U32.pack(len(text)), text, b'\x00' * pad,
-                         _UNIT_DIM_TAIL, b'\x00\x00\x00\x00', self._count,
+                         _UNIT_DIM_TAIL, self._run, b'\x00\x00\x00\x00', self._count,
                          b'\x00' * (-end % 8), data))
 
 
@@ -120,10 +137,13 @@ class ArrayReader:
         ``dim[0].label`` of the expected messages.
     n : int
         Their number of values.
+    run_id : str, optional
+        Their run (empty: none); :meth:`read_run` also says the run of every message.
     """
 
-    def __init__(self, label, n):
-        enc = ArrayEncoder(label, n)
+    def __init__(self, label, n, run_id=''):
+        enc = ArrayEncoder(label, n, run_id)
+        self.run_id = run_id or None
         self.n = enc.n
         self._nbytes = 8 * enc.n
         # the constant bytes: padding is left out, as rclpy does not zero it
@@ -132,12 +152,16 @@ class ArrayReader:
         self._head = enc._tagged_head
         self._text_at = len(enc._tagged_head) + 4
         self._tag_at = self._text_at + len(_STEP_TAG)
-        self._tail = _UNIT_DIM_TAIL + b'\x00\x00\x00\x00' + enc._count
+        self._tail = _UNIT_DIM_TAIL + enc._run + b'\x00\x00\x00\x00' + enc._count
         self._enc = enc
         self._known = {}          # tag text length -> (offset of self._tail, message size)
 
     def read(self, raw):
         """``(values, tag)`` as :func:`decode_array` returns them."""
+        return self.read_run(raw)[:2]
+
+    def read_run(self, raw):
+        """``(values, tag, run)`` as ``decode_array(raw, run=True)`` returns them."""
         size = len(raw)
         if size >= self._text_at and raw.startswith(self._head):
             (length,) = _U32.unpack_from(raw, self._text_at - 4)
@@ -150,11 +174,12 @@ class ArrayReader:
                 if raw.startswith(_STEP_TAG, self._text_at) and raw[end - 1] == 0 \
                         and digits.isdigit() and raw.startswith(self._tail, known[0]):
                     return (np.frombuffer(raw, dtype='<f8', count=self.n,
-                                          offset=size - self._nbytes), int(digits))
+                                          offset=size - self._nbytes), int(digits),
+                            self.run_id)
         elif size == self._plain_size and raw.startswith(self._plain):
             return (np.frombuffer(raw, dtype='<f8', count=self.n, offset=size - self._nbytes),
-                    None)
-        return decode_array(raw)
+                    None, self.run_id)
+        return decode_array(raw, run=True)
 
 
 def encode_int32(value):
@@ -179,8 +204,8 @@ def encode_clock(t_seconds):
     return _LE + _CLOCK.pack(*sim_time_parts(t_seconds))
 
 
-def decode_array(raw, label=False):
-    """Read a serialized ``Float64MultiArray``: its data and its lockstep step tag.
+def decode_array(raw, label=False, run=False):
+    """Read a serialized ``Float64MultiArray``: its data, its lockstep step tag and its run.
 
     Parameters
     ----------
@@ -188,14 +213,19 @@ def decode_array(raw, label=False):
         The CDR bytes (encapsulation header included), as a raw subscription receives them.
     label : bool
         Also return ``dim[0].label`` (the channel names joined by ``','``).
+    run : bool
+        Also return the run tag (last).
 
     Returns
     -------
     values : numpy.ndarray
         The data, float64 (a read-only view of ``raw`` for little-endian messages).
     tag : int or None
-        The step tag: a second layout dimension labelled ``'step=<digits>'`` with exactly two
-        dimensions; None otherwise.
+        The step tag: a second layout dimension labelled ``'step=<digits>'``, followed by
+        nothing or by the run tag; None otherwise.
+    run : str or None
+        With ``run``: the run tag, a last (second or third) unit dimension labelled
+        ``'run=<id>'``; None otherwise.
 
     Raises
     ------
@@ -214,7 +244,7 @@ def decode_array(raw, label=False):
     pos += 4
     if ndim > _MAX_DIMS:
         raise ValueError(f'{ndim} layout dimensions')
-    tag = None
+    tag = run_id = None
     label0 = ''
     for i in range(ndim):
         if pos + 4 > size:
@@ -227,11 +257,14 @@ def decode_array(raw, label=False):
             raise ValueError('a dimension label runs past the end')
         if i == 0 and label and length:
             label0 = bytes(raw[start:pos - 1]).decode('utf-8', errors='replace')
-        if i == 1 and ndim == 2 and length > len(_STEP_TAG) + 1 \
+        if i == 1 and ndim in (2, 3) and length > len(_STEP_TAG) + 1 \
                 and raw.startswith(_STEP_TAG, start):
             digits = raw[start + len(_STEP_TAG):pos - 1]
             if digits.isdigit() and raw[pos - 1] == 0:
                 tag = int(digits)
+        if i == ndim - 1 and i and length > len(_RUN_TAG) + 1 \
+                and raw.startswith(_RUN_TAG, start) and raw[pos - 1] == 0:
+            run_id = bytes(raw[start + len(_RUN_TAG):pos - 1]).decode('utf-8', 'replace')
         pos += -(pos - body) % 4 + 8        # align, size, stride
     pos += 4                                # data_offset
     if pos + 4 > size:
@@ -245,4 +278,7 @@ def decode_array(raw, label=False):
     values = np.frombuffer(raw, dtype='<f8' if little else '>f8', count=n, offset=pos)
     if not little:
         values = values.astype(np.float64)
-    return (values, tag, label0) if label else (values, tag)
+    if ndim == 3 and run_id is None:
+        tag = None                          # three dimensions: only step, then run
+    out = (values, tag) + ((label0,) if label else ()) + ((run_id,) if run else ())
+    return out

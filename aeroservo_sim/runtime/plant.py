@@ -6,6 +6,7 @@ node turns messages into calls (``set_command``, ``set_gust``, ...), calls :meth
 :meth:`due` from its timers or stepping thread, and publishes what :meth:`status` and
 :meth:`info` return. Plain Python: tested without DDS.
 """
+import math
 import os
 import time
 
@@ -18,10 +19,10 @@ from ..model.schema import load_model
 from ..engine.schedule import Change, RunSchedule
 from ..engine.simulate import Simulator, initial_state
 from .parameters import parse_initial
-from .runs import new_run_id
+from .runs import Admission, new_run_id
 from .timing import JitterStats, StepSchedule
 
-__all__ = ['PlantCore', 'database_path']
+__all__ = ['PlantCore', 'check_schedule', 'database_path']
 
 
 def database_path(model, dt):
@@ -116,12 +117,13 @@ class PlantCore:
         self.schedule = StepSchedule(c.dt, c.overrun_policy, c.catch_up_limit)
         self.y_next = None                # outputs computed with the last step, not yet sent
         self.run_id = c.run_id or new_run_id()
+        # what this run takes on its input topics, and what it kept out (runs.Admission)
+        self.admission = Admission(self.run_id, bool(c.run_id))
         # disturbances known in advance (disturbance_schedule: gusts, turbulence, pilot
-        # inputs), evaluated here at each step's midpoint as simulate() does, so a lockstep
-        # run with them is the offline run bit for bit
+        # inputs), evaluated here at each step's midpoint (and at its instant for the sensors)
+        # as simulate() does, so a lockstep run with them is the offline run bit for bit
         self.scheduled = []
-        self._rows = None
-        self._rows_from = 0
+        self._rows = {}                   # where -> (rows, first step): the steps', the outputs'
         self.foreign_publishers = []      # other nodes publishing on the plant's own topics
         self.start_speed = self.sim.speed
         self.pause_at = None              # lockstep single steps: the step to pause at again
@@ -129,12 +131,15 @@ class PlantCore:
         self._apply_changes()             # (those of step 0, before its outputs)
 
     # -- inputs ---------------------------------------------------------------------------
-    def inputs(self):
+    def inputs(self, where='midpoint'):
         """The input vector of step k: the scheduled disturbances' row (if any) + command +
         pilot, then the gust (one array, refilled in place; the Simulator keeps no reference
         to it). The order of the sums is simulate()'s: a lockstep run equals it exactly.
+
+        ``where``: ``'midpoint'``, the inputs held over the step; ``'instant'``, those its
+        outputs see (the scheduled disturbances at t_k; :mod:`aeroservo_sim.engine.simulate`).
         """
-        row = self._scheduled_row()
+        row = self._scheduled_row(where)
         if row is None:
             np.add(self.command, self.pilot, out=self._u_control)
             if self.has_gust:
@@ -151,8 +156,7 @@ class PlantCore:
         disturbance_from_dict` takes them (``ValueError`` for a bad one).
         """
         from ..engine.disturbances import disturbance_from_dict
-        if not isinstance(specs, list):
-            raise ValueError('expected a list of disturbances')
+        check_schedule(specs)
         made = [disturbance_from_dict(s, self.sim.speed, self.config.dt) for s in specs]
         for d in made:
             if d.kind == 'gust' and not self.has_gust:
@@ -160,32 +164,35 @@ class PlantCore:
             if d.kind != 'gust' and d.channel not in self.sim.sub.inputs:
                 raise ValueError(f'unknown input channel {d.channel!r}')
         self.scheduled = made
-        self._rows = None
+        self._rows = {}
 
-    def _scheduled_row(self):
-        """The scheduled inputs of the current step (None without a schedule): for a run of
-        known duration the whole history at once, with the arithmetic of simulate().
+    def _scheduled_row(self, where='midpoint'):
+        """The scheduled inputs of the current step (None without a schedule), sampled at
+        its midpoint or its instant (``where``): for a run of known duration the whole history
+        at once, with the arithmetic of simulate().
         """
         if not self.scheduled:
             return None
         from ..engine.simulate import input_rows
         k = self.sim.k
-        if self._rows is None or not self._rows_from <= k < self._rows_from + len(self._rows):
+        rows, first = self._rows.get(where, (None, 0))
+        if rows is None or not first <= k < first + len(rows):
             dt = self.config.dt
             if self.config.duration > 0:
                 n = int(round(self.config.duration / dt))
-                self._rows, self._rows_from = input_rows(
-                    self.model, self.scheduled, self.sim.sub, n, dt, extra=1), 0
+                rows, first = input_rows(self.model, self.scheduled, self.sim.sub, n, dt,
+                                         extra=1, where=where), 0
             else:
                 from ..engine.disturbances import input_history
                 block = 10_000
-                start = k - k % block
-                t = (np.arange(start, start + block) + 0.5) * dt
-                self._rows = input_history(self.model, self.scheduled, t, self.sim.sub.inputs)
-                self._rows_from = start
-            if not self._rows_from <= k < self._rows_from + len(self._rows):
+                first = k - k % block
+                t = (np.arange(first, first + block) + (0.5 if where == 'midpoint' else 0.0)) \
+                    * dt
+                rows = input_history(self.model, self.scheduled, t, self.sim.sub.inputs)
+            self._rows[where] = rows, first
+            if not first <= k < first + len(rows):
                 return np.zeros(self.n_inputs)
-        return self._rows[k - self._rows_from]
+        return rows[k - first]
 
     def set_command(self, u, now, tag=None):
         """A valid actuator command (``nc`` finite values) received at wall time ``now``,
@@ -213,8 +220,8 @@ class PlantCore:
         # the step and the outputs of the new state with the same inputs, in one compiled call
         self.y_next = self.sim.step_outputs(self.inputs())
         if self.y_next is not None and self.scheduled:
-            # the new step's inputs differ (a gust): its sensors with them, as simulate()
-            self.y_next = self.sim.outputs(self.inputs())
+            # the sensors see the disturbances at their instant (a gust), as simulate()
+            self.y_next = self.sim.outputs(self.inputs('instant'))
         if self.y_next is None:
             self.log('error', f'diverged at t = {self.sim.t:.4f} s (a coordinate passed its '
                               'limit); stepping stopped')
@@ -256,7 +263,7 @@ class PlantCore:
     def outputs(self):
         """The sensors of the current state: those computed with the last step, or now."""
         y, self.y_next = self.y_next, None
-        return y if y is not None else self.sim.outputs(self.inputs())
+        return y if y is not None else self.sim.outputs(self.inputs('instant'))
 
     def due(self, now, period=None):
         """A realtime wake-up at wall time ``now`` (serving deadline ``period`` when known):
@@ -371,6 +378,7 @@ class PlantCore:
                 # realtime: age [steps] of the command applied (step - its tag; None: none,
                 # untagged or stale), the largest and mean since the previous status
                 'foreign_publishers': self.foreign_publishers,
+                'kept_out': self.admission.total, 'kept_out_topics': self.admission.report(),
                 'disturbances': len(self.scheduled),
                 **age, **self.counters, **(extra or {})}
 
@@ -389,3 +397,40 @@ class PlantCore:
             'regions': m.region_names, 'states': self.sim.sub.states,
             'coordinates': [{'name': q.name, 'unit': q.unit} for q in m.coordinates],
         }
+
+
+#: Most disturbances a schedule may hold.
+MAX_SCHEDULED = 64
+#: Largest magnitude of any number in a schedule entry (amplitudes [m/s, rad], times [s],
+#: lengths [m], frequencies [Hz]).
+MAX_SCHEDULE_VALUE = 1e6
+# fields that must be >= 0, and > 0, where an entry has them
+_NON_NEGATIVE = ('delay', 'start', 'duration', 'intensity', 'frequency', 'frequency_end',
+                 'distance_ahead', 'seed')
+_POSITIVE = ('length', 'scale_length')
+
+
+def check_schedule(specs):
+    """Check a schedule's entries before any is used (``ValueError`` naming entry and field):
+    a list of at most :data:`MAX_SCHEDULED` mappings whose numbers are finite, at most
+    :data:`MAX_SCHEDULE_VALUE` in magnitude, and in their range (times, lengths, intensities,
+    frequencies not negative; lengths positive).
+    """
+    if not isinstance(specs, list):
+        raise ValueError('expected a list of disturbances')
+    if len(specs) > MAX_SCHEDULED:
+        raise ValueError(f'{len(specs)} disturbances, at most {MAX_SCHEDULED}')
+    for i, spec in enumerate(specs):
+        if not isinstance(spec, dict):
+            raise ValueError(f'disturbance {i}: expected a mapping, got {type(spec).__name__}')
+        for key, value in spec.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            where = f'disturbance {i} ({spec.get("type", "?")}), {key}'
+            if not math.isfinite(value) or abs(value) > MAX_SCHEDULE_VALUE:
+                raise ValueError(f'{where}: must be finite and at most {MAX_SCHEDULE_VALUE:g} '
+                                 f'in magnitude, got {value}')
+            if key in _NON_NEGATIVE and value < 0:
+                raise ValueError(f'{where}: must be >= 0, got {value}')
+            if key in _POSITIVE and value <= 0:
+                raise ValueError(f'{where}: must be > 0, got {value}')

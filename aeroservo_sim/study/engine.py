@@ -28,7 +28,10 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-__all__ = ['StudyEngine', 'StudyReport', 'make_client']
+from ..inputs import limits
+
+__all__ = ['StudyEngine', 'StudyReport', 'make_client', 'probe_scheduler',
+           'scheduler_address_of']
 
 
 @dataclass
@@ -74,9 +77,65 @@ def _package_root():
     return os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def make_client(scheduler=None, scheduler_file=None, workers=None, timeout=30):
+def scheduler_address_of(scheduler_file):
+    """The ``address`` of a scheduler file (``dask scheduler --scheduler-file``): a small JSON
+    object, read with a bound.
+
+    Raises
+    ------
+    InputError
+        Naming the file: unreadable, too large, not JSON, or without an address.
+    """
+    from ..inputs import limits, safeyaml
+    from ..inputs.errors import InputError
+    text = safeyaml.read_text(scheduler_file, limits.PARAMETER_FILE_BYTES, InputError,
+                              'scheduler file')
+    try:
+        address = json.loads(text).get('address')
+    except (ValueError, AttributeError):
+        address = None
+    if not isinstance(address, str) or not address:
+        raise InputError('not a Dask scheduler file (a JSON object with an address)',
+                         scheduler_file)
+    return address
+
+
+def probe_scheduler(address, timeout):
+    """Connect to the Dask scheduler at ``address`` and complete its handshake within
+    ``timeout`` seconds of wall time, then close the connection.
+
+    ``distributed.Client`` bounds the TCP connection by its ``timeout`` but waits for the
+    handshake without one, so a server that accepts and never answers (a wrong port, a
+    stopped process, a firewall that accepts) would hang a study forever; this bounds both.
+
+    Raises
+    ------
+    TimeoutError
+        No handshake within ``timeout``.
+    OSError
+        The connection was refused or reset until ``timeout``.
+    """
+    import asyncio
+    from distributed.comm import connect
+
+    async def probe():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        await comm.close()
+    try:
+        asyncio.run(probe())
+    except asyncio.TimeoutError:
+        raise TimeoutError(f'no answer within {timeout:g} s') from None
+
+
+def make_client(scheduler=None, scheduler_file=None, workers=None,
+                timeout=limits.SCHEDULER_TIMEOUT):
     """A Dask client: on ``scheduler`` (an address), on ``scheduler_file``, or on a new
     LocalCluster of ``workers`` processes (default: all cores) with one thread each.
+
+    An existing scheduler is first probed (:func:`probe_scheduler`): connection and
+    handshake within ``timeout`` seconds [s], then the client's own connection within
+    ``timeout`` again, so an unreachable or silent scheduler ends the call within about
+    twice ``timeout``.
 
     Returns
     -------
@@ -88,6 +147,8 @@ def make_client(scheduler=None, scheduler_file=None, workers=None, timeout=30):
     from distributed import Client, LocalCluster
     if scheduler and scheduler_file:
         raise ValueError('give a scheduler address or a scheduler file, not both')
+    if scheduler or scheduler_file:
+        probe_scheduler(scheduler or scheduler_address_of(scheduler_file), timeout)
     if scheduler:
         return Client(scheduler, timeout=timeout), None
     if scheduler_file:
@@ -124,8 +185,8 @@ def _worker_malloc_environ():
     a case (a state history of 1.8 MB, the FFT buffers of the summary) is a fresh mapping
     whose pages fault in one by one: measured, a freeplay case costs a worker 1.5x the CPU
     time it costs a plain process (11 against 7.5 ms; the outputs and the summary 1.7x). A
-    worker of a study holds a bounded working set (at most ``runner.SUB_BATCH`` cases of
-    state history), so keeping freed memory costs little.
+    worker of a study holds a bounded working set (one case's state history at a time), so
+    keeping freed memory costs little.
     """
     import dask
     out = dict(dask.config.get('distributed.nanny.pre-spawn-environ', default={}) or {})
@@ -155,10 +216,14 @@ class StudyEngine:
         ``progress(stored, total, computed, elapsed_s)`` after each task.
     csv : str, optional
         Also write the table as CSV to this path.
+    connect_timeout : float
+        Wall time [s] to reach an existing scheduler (connection and handshake, see
+        :func:`make_client`); default :data:`~aeroservo_sim.inputs.limits.SCHEDULER_TIMEOUT`.
     """
 
     def __init__(self, spec, out, scheduler=None, scheduler_file=None, workers=None,
-                 batch=None, flush_seconds=5.0, progress=None, csv=None):
+                 batch=None, flush_seconds=5.0, progress=None, csv=None,
+                 connect_timeout=limits.SCHEDULER_TIMEOUT):
         from .results import ResultStore
         self.spec = spec
         self.out = str(out)
@@ -168,6 +233,7 @@ class StudyEngine:
         self.flush_seconds = float(flush_seconds)
         self.progress = progress
         self.csv = csv
+        self.connect_timeout = float(connect_timeout)
         self.store = ResultStore(self.out, spec)
         self._stop = threading.Event()
 
@@ -248,14 +314,15 @@ class StudyEngine:
         from distributed import wait
         from .runner import run_cases
         try:
-            client, cluster = make_client(self.scheduler, self.scheduler_file, self.workers)
+            client, cluster = make_client(self.scheduler, self.scheduler_file, self.workers,
+                                          self.connect_timeout)
         except (OSError, TimeoutError) as exc:
             from ..inputs.errors import InputError
             where = self.scheduler or self.scheduler_file
             if where is None:
                 raise
-            raise InputError(f'cannot reach the Dask scheduler ({type(exc).__name__}: '
-                             f'{exc})', where) from None
+            raise InputError(f'cannot reach the Dask scheduler within {self.connect_timeout:g} '
+                             f's ({type(exc).__name__}: {exc})', where) from None
         ctx = self._context()
         buffer = []
         futures = {}

@@ -5,11 +5,12 @@ worker process, one model variant per distinct set of model parameters
 (``Model.with_parameters``) and one run-time database per variant and time step; each
 database builds the sub-systems of an airspeed once (``RuntimeDatabase.get``). So a
 database is built once per distinct (model variant, airspeed, dt) on a worker, not per case.
-The cases of a batch without a controller run together in the compiled kernel
-(``kernels.run_many``, one call per group of equal array shapes); cases with a controller run
-through ``simulate(controller=...)``. A case that cannot be run (a parameter value the model
-refuses, say) gives a row with ``status = 'error'`` and the message, instead of stopping the
-study.
+The cases without a controller run one after the other on the compiled kernel, as
+``simulate`` runs them (``kernels.run``), each summarized right after its run: its state
+history is still in the cache, and its memory serves the next case (a worker holds one case's
+state history at a time). Cases with a controller run through ``simulate(controller=...)``.
+A case that cannot be run (a parameter value the model refuses, say) gives a row with
+``status = 'error'`` and the message, instead of stopping the study.
 
 Each row holds the case's inputs, the summary (:func:`aeroservo_sim.analysis.response.summarize`:
 regime, RMS about the mean of every coordinate over the settled part, dominant frequency,
@@ -23,16 +24,12 @@ import platform
 import tempfile
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
-__all__ = ['StudyContext', 'run_cases', 'summary_columns', 'PROVENANCE_COLUMNS',
-           'SUB_BATCH']
+__all__ = ['StudyContext', 'run_cases', 'summary_columns', 'PROVENANCE_COLUMNS']
 
-#: Cases per compiled call, at most (the stacked state histories of a call hold at most
-#: about ``2e6`` steps: 350 MB for the Conner airfoil's 22 states).
-SUB_BATCH = 16
-_SUB_STEPS = 2_000_000
 PROVENANCE_COLUMNS = ('model_hash', 'seed', 'backend', 'version.aeroservo_sim',
                       'version.numpy', 'version.scipy', 'version.numba', 'version.python')
 _CACHE_SIZE = 64
@@ -95,7 +92,9 @@ def _database(model, dt):
                 lambda: RuntimeDatabase(model, dt, speeds=[]))
 
 
+@lru_cache(maxsize=1)
 def _versions():
+    """The versions of the packages on this worker (read once per process; do not change)."""
     import scipy
     from .. import __version__
     try:
@@ -244,36 +243,24 @@ def run_cases(ctx, cases):
             p.row = _row(ctx, p, res, 'numpy' if p.controller is not None else 'auto')
         except Exception as exc:
             p.row = _error_row(ctx, p.case, exc, p.model)
-    groups = {}
     for p in batch:
-        key = (tuple(np.asarray(p.model.limits, float).tolist()), p.model.n)
-        groups.setdefault(key, []).append(p)
-    sub_batch = max(1, min(SUB_BATCH, _SUB_STEPS // max(nsteps, 1)))
-    for group in groups.values():
-        for start in range(0, len(group), sub_batch):
-            _run_compiled(ctx, group[start:start + sub_batch], nsteps)
+        _run_compiled(ctx, p, nsteps)
     return [p.row for p in prepared]
 
 
-def _run_compiled(ctx, part, nsteps):
+def _run_compiled(ctx, p, nsteps):
+    """One case on the compiled kernel as ``simulate`` runs it (``kernels.run``), then its
+    outputs and its row at once: the state history (1.8 MB for a 10 s freeplay case) is
+    summarized while it is still in the cache, and its memory serves the next case.
+    """
     from ..engine import kernels
     from ..engine.simulate import input_rows, result_from_run
-    Us, ok = [], []
-    for p in part:
-        try:
-            Us.append(input_rows(p.model, p.disturbances, p.sub, nsteps, ctx.dt, extra=1))
-            ok.append(p)
-        except Exception as exc:
-            p.row = _error_row(ctx, p.case, exc, p.model)
-    if not ok:
-        return
-    m = ok[0].model
-    outs = kernels.run_many([p.sub for p in ok], [p.x0 for p in ok], [U[:nsteps] for U in Us],
-                            ctx.switching, m.limits, m.n, backend='threads', workers=1)
-    for p, U, out in zip(ok, Us, outs):
-        try:
-            res = result_from_run(p.model, p.sub, U, out, ctx.switching, p.speed,
-                                          ctx.dt)
-            p.row = _row(ctx, p, res, 'compiled')
-        except Exception as exc:
-            p.row = _error_row(ctx, p.case, exc, p.model)
+    try:
+        U, W = (input_rows(p.model, p.disturbances, p.sub, nsteps, ctx.dt, extra=1,
+                           where=where) for where in ('midpoint', 'instant'))
+        out = kernels.run(p.sub, p.x0, U[:nsteps], ctx.switching, p.model.limits, p.model.n,
+                          'compiled')
+        res = result_from_run(p.model, p.sub, U, out, ctx.switching, p.speed, ctx.dt, W)
+        p.row = _row(ctx, p, res, 'compiled')
+    except Exception as exc:
+        p.row = _error_row(ctx, p.case, exc, p.model)

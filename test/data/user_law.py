@@ -44,3 +44,21 @@ class WrongLength:
 
     def step(self, t, y):
         return [0.0] * (self.n_inputs + 1)
+
+
+class Sleepy:
+    """A law that hangs (sleeps ``seconds``) from step ``at_step`` on: for the step timeout."""
+
+    def __init__(self, n_outputs, n_inputs, dt, seconds=60.0, at_step=3):
+        self.n_inputs, self.seconds, self.at_step = n_inputs, seconds, at_step
+        self.reset()
+
+    def reset(self):
+        self.k = 0
+
+    def step(self, t, y):
+        import time
+        if self.k >= self.at_step:
+            time.sleep(self.seconds)
+        self.k += 1
+        return [0.0] * self.n_inputs

@@ -93,6 +93,10 @@ YAML = {
                                               'gaf_qhg_7.npz'),
     'model_table_qhg_rows.yaml': tabulated('Qhg with one reduced frequency too few',
                                            'gaf_qhg_rows.npz'),
+    'model_table_k_column.yaml': tabulated('k as a 61 x 1 column in an .npz (exact shapes)',
+                                           'gaf_k_column.npz'),
+    'model_K_unsymmetric.yaml': conner('a stiffness matrix that is not symmetric',
+                                       (r'^  K: \[\[2818.8, 0, 0\],', '  K: [[2818.8, 0, 40],')),
     'model_table_k_empty.yaml': tabulated('no reduced frequencies', 'gaf_k_empty.npz'),
     'model_table_k_text.yaml': tabulated('k as strings', 'gaf_k_text.npz'),
     'model_table_record.yaml': tabulated('Qhh as a structured array', 'gaf_qhh_record.npz'),
@@ -150,10 +154,25 @@ PARAMETERS = {
 }
 
 
+def _database_cases():
+    """``(file, metadata)`` of the database cases, in the current format version."""
+    from aeroservo_sim.model.database import FORMAT_VERSION as V
+    return (('db_meta_list.npz', [1, 2, 3]), ('db_meta_number.npz', 3),
+            ('db_meta_no_states.npz', {'format_version': V, 'model_hash': 'x', 'dt': 0.001,
+                                       'speeds': [10.0], 'inputs': [], 'regions': []}),
+            ('db_meta_speeds_text.npz', {'format_version': V, 'model_hash': 'x', 'dt': 0.001,
+                                         'speeds': ['fast'], 'states': [], 'inputs': [],
+                                         'regions': []}),
+            ('db_meta_digests.npz', {'format_version': V, 'model_hash': 'x', 'dt': 0.001,
+                                     'speeds': [10.0], 'states': [], 'inputs': [],
+                                     'regions': [], 'digests': ['forged']}))
+
+
 def write_binary():
     k, Q, Qg = theodorsen_table()
     np.savez(os.path.join(HERE, 'gaf_qhg_7.npz'), k=k, Qhh=Q, Qhg=np.repeat(Qg, 7, axis=2))
     np.savez(os.path.join(HERE, 'gaf_qhg_rows.npz'), k=k, Qhh=Q, Qhg=Qg[:-1])
+    np.savez(os.path.join(HERE, 'gaf_k_column.npz'), k=k[:, None], Qhh=Q, Qhg=Qg)
     np.savez(os.path.join(HERE, 'gaf_k_empty.npz'), k=np.zeros(0), Qhh=np.zeros((0, 3, 3)))
     np.savez(os.path.join(HERE, 'gaf_k_text.npz'), k=k.astype(str), Qhh=Q)
     record = np.zeros(Q.shape, dtype=[('re', float), ('im', float)])
@@ -167,14 +186,7 @@ def write_binary():
                 'Qhh: {real: [[[0]]], imag: [[[0]]]}\n')
     # databases whose metadata is not what a database needs (no model hash needed: the
     # metadata is refused before it is compared with the model)
-    for name, meta in (('db_meta_list.npz', [1, 2, 3]), ('db_meta_number.npz', 3),
-                       ('db_meta_no_states.npz', {'format_version': 1, 'model_hash': 'x',
-                                                  'dt': 0.001, 'speeds': [10.0],
-                                                  'inputs': [], 'regions': []}),
-                       ('db_meta_speeds_text.npz', {'format_version': 1, 'model_hash': 'x',
-                                                    'dt': 0.001, 'speeds': ['fast'],
-                                                    'states': [], 'inputs': [],
-                                                    'regions': []})):
+    for name, meta in _database_cases():
         np.savez(os.path.join(HERE, name), meta=np.array(json.dumps(meta)))
     with open(os.path.join(HERE, 'db_not_npz.npz'), 'wb') as f:
         f.write(b'\x00\x01 not a database')

@@ -1,0 +1,125 @@
+"""A run is steered and recorded by its own nodes only (issue 27): two runs on one ROS domain
+keep their bags apart, and what comes from outside a run (a latched schedule without a run
+id, a schedule of NaN, a message of 10^7 values, a second controller) is kept out, counted
+and named, over real DDS with ``aeroservo-sim run``.
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip('rclpy', reason='needs ROS 2 (rclpy)')
+pytestmark = [pytest.mark.ros, pytest.mark.process]
+
+from std_msgs.msg import Float64MultiArray, String
+
+from aeroservo_sim.nodes import qos
+from aeroservo_sim.nodes.arrays import make_array
+from aeroservo_sim.testing import SOURCE_ROOT, wait_for
+from aeroservo_sim.testing.ros import Probe, isolated_domain, ros_env
+
+CLI = os.path.join(os.path.dirname(sys.executable), 'aeroservo-sim')   # the console script
+
+
+def _start_run(tmp_path, domain, *args):
+    return subprocess.Popen([CLI, 'run', *args], env=ros_env(domain, tmp_path),
+                            cwd=SOURCE_ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+
+
+def _custom(bag, key):
+    import yaml
+    with open(os.path.join(bag, 'metadata.yaml')) as f:
+        custom = yaml.safe_load(f)['rosbag2_bagfile_information']['custom_data']
+    return json.loads(custom[f'aeroservo_sim.{key}'])
+
+
+def test_two_runs_on_one_domain_record_their_own_graphs_only(tmp_path):
+    # the reproduction of issue 27: with ROS_DOMAIN_ID set for both, a 5000-step lockstep run
+    # at 17.447 m/s beside a 10 000-step one at 6.453 m/s; bag A held 6947 /sensors and
+    # 11 323 /actuator_command, bag B 12 797 and 21 406, and both said succeeded
+    from aeroservo_sim.bags.reader import read_bag
+    bags = [tmp_path / 'a.bag', tmp_path / 'b.bag']
+    with isolated_domain() as domain:
+        runs = [_start_run(tmp_path, domain, '--speed', speed, '--duration', duration,
+                           '--json', '--record', str(bag))
+                for speed, duration, bag in (('17.447', '5.0', bags[0]),
+                                             ('6.453', '10.0', bags[1]))]
+        outs = [p.communicate(timeout=300) for p in runs]
+    summaries = []
+    for p, (out, err) in zip(runs, outs):
+        assert p.returncode == 0, out + err
+        summaries.append(json.loads(out))
+    assert summaries[0]['run_id'] != summaries[1]['run_id']
+    for summary, bag, steps in zip(summaries, bags, (5000, 10000)):
+        assert summary['succeeded'] and summary['status']['steps'] == steps
+        b = read_bag(bag)
+        # lockstep: every step once, the sensors of steps 0..N and the commands of 0..N-1
+        # (the answer to the last sensors comes after the plant has ended)
+        assert len(b['sensors']) == steps + 1, (bag, len(b['sensors']))
+        assert len(b['nonlinear_parameters']) == steps + 1
+        # the commands: every step but a few lost at the moment the other graph joined the
+        # domain (seen: 5 and 7 of run A's, tags 1442-1447, none of run B's; to be found)
+        tags = set(b['actuator_command'].tags.tolist())
+        assert len(tags) == len(b['actuator_command']) and tags <= set(range(steps + 1))
+        assert len(tags) >= steps - 10, (bag, len(tags))
+        assert b.plant_info['run_id'] == summary['run_id']
+        assert all(s['run_id'] == summary['run_id'] for s in b['plant_status'].values)
+        # what the recorder kept out is counted and named, in the bag and in the summary
+        kept = _custom(bag, 'recorder')['kept_out']
+        assert kept == summary['kept_out']['recorder_node']
+        other = [s['run_id'] for s in summaries if s is not summary][0]
+        assert kept['/sensors']['from'] == {f'run {other}': kept['/sensors']['count']}
+        assert kept['/sensors']['count'] > 0
+        # the plant took its own controller's commands only
+        plant = summary['kept_out']['plant_node']
+        assert plant['actuator_command']['from'] == {
+            f'run {other}': plant['actuator_command']['count']}, plant
+
+
+def test_only_the_runs_own_nodes_steer_it(tmp_path):
+    # a latched schedule without a run id (today: it replaced the run's, and a run from rest
+    # ended divergent, exit 0), one of the run's id with a NaN amplitude, a gust of 10^7
+    # values (today: a realtime plant stalled 645 ms) and a second controller's commands
+    with isolated_domain() as domain, Probe(domain, name='intruder') as probe:
+        info = probe.subscribe(String, 'plant_info', qos.METADATA)
+        schedule = probe.publisher(String, 'disturbance_schedule', qos.METADATA)
+        schedule.publish(String(data=json.dumps(
+            {'disturbances': [{'type': 'gust', 'amplitude': 50.0, 'length': 10.0,
+                               'delay': 0.2}]})))
+        gust = probe.publisher(Float64MultiArray, 'gust', qos.COMMAND)
+        command = probe.publisher(Float64MultiArray, 'actuator_command', qos.COMMAND)
+        run = _start_run(tmp_path, domain, '--mode', 'realtime', '--duration', '3.0',
+                         '--json', '--gust', '0.5')
+        assert wait_for(lambda: info, 120.0), run.stderr.read() if run.poll() else ''
+        run_id = json.loads(info[-1].data)['run_id']
+        assert wait_for(lambda: gust.get_subscription_count() > 0, 60.0)
+        time.sleep(0.5)
+        schedule.publish(String(data=json.dumps(
+            {'run_id': run_id, 'disturbances': [{'type': 'gust', 'amplitude': math.nan,
+                                                 'length': 10.0, 'delay': 0.1}]})))
+        huge = make_array([0.0] * 3, ['w', 'w_dot', 'w_ddot'], run_id=run_id)
+        huge.data = [0.0] * 10_000_000
+        gust.publish(huge)
+        assert wait_for(lambda: command.get_subscription_count() > 0, 60.0)
+        for _ in range(20):
+            command.publish(make_array([0.1], ['flap'], run_id='another'))
+            time.sleep(0.02)
+        out, err = run.communicate(timeout=120)
+    assert run.returncode == 0, out + err
+    status = json.loads(out)['status']
+    assert status['state'] == 'finished' and status['steps'] == 3000
+    kept = status['kept_out_topics']
+    assert kept['disturbance_schedule'] == {'count': 1, 'from': {'no run id': 1}}, kept
+    assert kept['gust'] == {'count': 1, 'from': {'too large': 1}}, kept
+    # (of the 20 sent, those after the plant's reader knew the probe: 10 seen, gotcha 23)
+    assert list(kept['actuator_command']['from']) == ['run another'], kept
+    assert 1 <= kept['actuator_command']['count'] <= 20, kept
+    assert status['rejected'] >= 1                     # the NaN schedule, entry by entry
+    assert status['disturbances'] == 1                  # the run's own gust (--gust)
+    # the 80 MB message was never decoded: the realtime plant stayed on time
+    assert status['missed'] < 100, status
