@@ -131,7 +131,8 @@ SBW_XFAIL = pytest.mark.xfail(strict=True, reason=(
     'form cannot follow; item 4, the exact gust delays, is open). The forces pass (measured '
     'RMS 1.9 % strut, 1.6 % wing, peaks within 1.1 %); the tip, which the higher modes and '
     'so the higher k drive, does not: deflection RMS 14.5 %, max +11.5 %, min +28.5 %; '
-    'acceleration RMS 33 %, max +24 %. Before the verified fit: strut 58 %, wing 69 %. '
+    'acceleration RMS 19 %, max +8 % (outputs at the instant of the state). Before the '
+    'verified fit: strut 58 %, wing 69 %. '
     'Remove this mark once the tip passes (strict: an XPASS fails the suite).'))
 
 

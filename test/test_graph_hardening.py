@@ -126,7 +126,7 @@ def test_a_killed_recorder_leaves_a_readable_bag(tmp_path, mode):
     assert run.returncode == 1, out + err
     summary = json.loads(out)
     assert 'recorder_node was killed by signal 9' in summary['reason']
-    assert summary['recovered'] and summary['record'] == str(bag)
+    assert summary['recovered'] and summary['record'] == str(bag), summary['reason']
     b = read_bag(bag)
     n = len(b['sensors'])
     assert n >= before, (n, before)

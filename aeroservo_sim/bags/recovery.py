@@ -60,17 +60,23 @@ def _mcap_records(f):
     if f.read(len(_MAGIC)) != _MAGIC:
         raise ValueError('not an mcap file (no magic)')
     offset = len(_MAGIC)
+    first = True
     while True:
         head = f.read(9)
         if len(head) < 9:
             return                                       # the end (or a truncated header)
         op, length = head[0], struct.unpack_from('<Q', head, 1)[0]
-        if op == 0:
-            raise ValueError(f'no mcap record at byte {offset} (opcode 0x00): not a '
-                             'recording, or damaged from there on')
-        if length > limits.BAG_RECORD_BYTES:
+        if op == 0 or length > limits.BAG_RECORD_BYTES:
+            if not first:
+                # past good records: where a killed writer's last write stopped (a file
+                # extended with zeros, a header half written): the recording ends here
+                return
+            if op == 0:
+                raise ValueError(f'no mcap record at byte {offset} (opcode 0x00): not a '
+                                 'recording, or damaged from there on')
             raise ValueError(f'a record at byte {offset} claims {length} bytes, more than '
                              f'{limits.BAG_RECORD_BYTES // limits.MIB} MB')
+        first = False
         body = f.read(length)
         if len(body) < length:
             return                                       # truncated: the end of the recording

@@ -23,7 +23,8 @@ Altair OptiStruct Reference Guide, ``PARAM, ZAERO``.
 """
 import numpy as np
 
-from .bulk import BulkError, Card, parse_number
+from ..inputs import limits
+from .bulk import BulkError, Card, parse_number, read_lines
 from .nastran import ModalResults
 
 __all__ = ['read_free_modes']
@@ -31,11 +32,7 @@ __all__ = ['read_free_modes']
 
 def _records(path):
     """The non-comment lines as ``(line number, fields)``."""
-    try:
-        with open(path, 'r', errors='replace') as f:
-            lines = f.read().splitlines()
-    except OSError as exc:
-        raise BulkError(f'cannot read the file ({exc.strerror})', str(path)) from None
+    lines = read_lines(path, limits.FEM_FILE_BYTES, 'modal file')
     out = []
     for n, ln in enumerate(lines, start=1):
         fields = ln.split('$')[0].replace(',', ' ').split()
