@@ -99,7 +99,10 @@ def test_only_the_runs_own_nodes_steer_it(tmp_path):
         run_id = json.loads(info[-1].data)['run_id']
         assert wait_for(lambda: gust.get_subscription_count() > 0, 60.0)
         time.sleep(0.5)
-        schedule.publish(String(data=json.dumps(
+        # a second writer: the first one's latched history (depth 1) keeps the foreign
+        # schedule for a plant that matches it late (a loaded machine)
+        nan_schedule = probe.publisher(String, 'disturbance_schedule', qos.METADATA)
+        nan_schedule.publish(String(data=json.dumps(
             {'run_id': run_id, 'disturbances': [{'type': 'gust', 'amplitude': math.nan,
                                                  'length': 10.0, 'delay': 0.1}]})))
         huge = make_array([0.0] * 3, ['w', 'w_dot', 'w_ddot'], run_id=run_id)
