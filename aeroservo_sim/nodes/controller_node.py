@@ -59,7 +59,7 @@ class ControllerNode(Node):
                                          qos.for_mode(p['mode'], 'command'))
         self._publish_raw = self.pub.handle.publish_raw    # bytes, without the wrapper
         self._runs = RunFilter(p['run_id'])      # the run this controller follows
-        self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA)
+        self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA_READER)
         self.create_service(Trigger, '~/reset', self._srv_reset)
 
     def _on_info(self, msg):

@@ -57,7 +57,7 @@ class DisturbanceNode(Node):
         self.pub_pilot = self.create_publisher(Float64MultiArray, p['pilot_topic'], qos.COMMAND)
         self.pub_schedule = self.create_publisher(String, p['schedule_topic'], qos.METADATA)
         self.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
-        self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA)
+        self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA_READER)
         self.create_service(Trigger, '~/fire_gust', self._srv_fire)
         self._seen_clock = False
         if self.schedule and not self._needs_inputs():

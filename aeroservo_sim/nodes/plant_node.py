@@ -217,7 +217,7 @@ class PlantNode(LifecycleNode):
                                            qos.COMMAND, raw=True,
                                            qos_overriding_options=override()))
         self._own(self.create_subscription(String, t['schedule_topic'], self._on_schedule,
-                                           qos.METADATA, raw=True))
+                                           qos.METADATA_READER, raw=True))
         self._own(self.create_service(Trigger, '~/reset', self._srv_reset))
         self._own(self.create_service(SetBool, '~/pause', self._srv_pause))
         self._own(self.create_service(Trigger, '~/step', self._srv_step))

@@ -16,7 +16,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 __all__ = [
     'CLOCK', 'CLOCK_RECORD', 'CLOCK_WRITER', 'COMMAND', 'LOCKSTEP', 'LOCKSTEP_BEST_EFFORT',
-    'LOCKSTEP_HISTORY', 'LOCKSTEP_RELIABLE', 'MEASUREMENT', 'METADATA', 'RELIABILITIES',
+    'LOCKSTEP_HISTORY', 'LOCKSTEP_RELIABLE', 'MEASUREMENT', 'METADATA', 'METADATA_READER',
+    'RELIABILITIES',
     'STATUS', 'STREAM', 'for_mode',
 ]
 
@@ -75,11 +76,22 @@ STREAM = QoSProfile(
     durability=DurabilityPolicy.VOLATILE)
 
 # Latched metadata (channel names, units, model info as JSON): a late-joining subscriber gets
-# the last message.  Depth 1: only the current description matters.  Subscribers MUST use this
-# profile too: a VOLATILE subscriber matches but receives no history.
+# the last message.  Depth 1: only the current description matters.  Subscribers MUST be
+# transient local too (this profile or METADATA_READER): a VOLATILE subscriber matches but
+# receives no history.
 METADATA = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     history=HistoryPolicy.KEEP_LAST, depth=1,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+# Its readers keep more: where several graphs share a domain, the latched samples of every
+# run's writer arrive together, and a reader of depth 1 keeps only the last (Jazzy's
+# controller lost its own plant's description to another run's that way, and its plant a
+# foreign schedule it should have counted). Depth 16 matches METADATA writers and keeps the
+# descriptions of 16 writers for the callback, which picks its own run's.
+METADATA_READER = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    history=HistoryPolicy.KEEP_LAST, depth=16,
     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 # Status / diagnostics at a few Hz: every report should arrive; depth 10 covers a few seconds
