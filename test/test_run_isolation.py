@@ -63,13 +63,15 @@ def test_two_runs_on_one_domain_record_their_own_graphs_only(tmp_path):
         # the second graph's recorder has matched its plant late (bag B from step 399 on):
         # the plant does not wait for the recorder (lossless lockstep recording is issue 24),
         # so the count is pinned only from below there
-        own = b['sensors'].tags
-        assert len(set(own.tolist())) == len(own) and own.max() == steps, bag
-        for topic in ('sensors', 'nonlinear_parameters'):        # the latter carries no tag
-            n = len(b[topic])
-            assert 0.9 * (steps + 1) <= n <= steps + 1, (bag, topic, n)
-            if distribution() != 'jazzy':
-                assert n == steps + 1, (bag, topic, n)
+        # (a lockstep resend of a step the controller had not answered is recorded again: the
+        # protocol's duplicate, seen once for step 0 while the other graph joined)
+        own = set(b['sensors'].tags.tolist())
+        assert own <= set(range(steps + 1)), bag
+        assert len(own) >= 0.9 * (steps + 1), (bag, len(own))
+        assert len(b['nonlinear_parameters']) >= 0.9 * (steps + 1), bag   # (no step tags)
+        if distribution() != 'jazzy':
+            assert own == set(range(steps + 1)), (bag, len(own))
+            assert len(b['nonlinear_parameters']) >= steps + 1, bag
         # the commands: every step but a few lost at the moment the other graph joined the
         # domain (seen: 5 and 7 of run A's, tags 1442-1447, none of run B's; to be found)
         tags = set(b['actuator_command'].tags.tolist())
