@@ -20,7 +20,7 @@ Approximation Methods for Unsteady Aerodynamic Forces", NASA TP-2776, 1988.
 import numpy as np
 from scipy.linalg import lstsq
 
-from .rfa import Constraints, roger_fit
+from .rfa import Constraints, checked_table, roger_fit
 
 __all__ = ['MinimumStateRFA', 'ColumnView', 'minimum_state_fit']
 
@@ -212,15 +212,7 @@ def minimum_state_fit(k, Q, lag_roots, constraints=None, weights=None, max_iter=
     -------
     MinimumStateRFA
     """
-    k = np.asarray(k, dtype=float)
-    Q = np.asarray(Q, dtype=complex)
-    roots = np.asarray(lag_roots, dtype=float)
-    if k.ndim != 1 or Q.ndim != 3 or Q.shape[0] != k.size:
-        raise ValueError(f'Q has shape {Q.shape} but should be ({k.size}, rows, cols)')
-    if np.any(np.diff(k) <= 0) or k[0] < 0:
-        raise ValueError('reduced frequencies k must be >= 0 and strictly increasing')
-    if np.any(roots <= 0) or np.unique(roots).size != roots.size:
-        raise ValueError('lag roots must be positive and distinct')
+    k, Q, roots = checked_table(k, Q, lag_roots)
     n_k, r, c = Q.shape
     n_a = roots.size
     if constraints is None:

@@ -20,7 +20,7 @@ Approximation Methods for Unsteady Aerodynamic Forces", NASA TP-2776, 1988.
 import numpy as np
 
 __all__ = ['RogerRFA', 'roger_fit', 'default_lag_roots', 'zaero_lag_roots', 'Constraints',
-           'constrained_lstsq']
+           'constrained_lstsq', 'checked_table']
 
 
 class Constraints:
@@ -196,6 +196,22 @@ def _basis(p, lag_roots):
     return np.stack(cols, axis=1)
 
 
+def checked_table(k, Q, lag_roots):
+    """``(k, Q, lag_roots)`` as arrays, checked once for every fit: k increasing from >= 0, Q of
+    shape (n_k, rows, cols), the roots positive and distinct (ValueError naming which).
+    """
+    k = np.asarray(k, dtype=float)
+    Q = np.asarray(Q, dtype=complex)
+    lag_roots = np.asarray(lag_roots, dtype=float)
+    if k.ndim != 1 or Q.ndim != 3 or Q.shape[0] != k.size:
+        raise ValueError(f'Q has shape {Q.shape} but should be ({k.size}, rows, cols)')
+    if np.any(np.diff(k) <= 0) or k[0] < 0:
+        raise ValueError('reduced frequencies k must be >= 0 and strictly increasing')
+    if np.any(lag_roots <= 0) or np.unique(lag_roots).size != lag_roots.size:
+        raise ValueError('lag roots must be positive and distinct')
+    return k, Q, lag_roots
+
+
 def roger_fit(k, Q, lag_roots, constraints=None):
     """Fit Roger's form to tabulated forces.
 
@@ -214,15 +230,7 @@ def roger_fit(k, Q, lag_roots, constraints=None):
     -------
     RogerRFA
     """
-    k = np.asarray(k, dtype=float)
-    Q = np.asarray(Q, dtype=complex)
-    lag_roots = np.asarray(lag_roots, dtype=float)
-    if k.ndim != 1 or Q.ndim != 3 or Q.shape[0] != k.size:
-        raise ValueError(f'Q has shape {Q.shape} but should be ({k.size}, rows, cols)')
-    if np.any(np.diff(k) <= 0) or k[0] < 0:
-        raise ValueError('reduced frequencies k must be >= 0 and strictly increasing')
-    if np.any(lag_roots <= 0) or np.unique(lag_roots).size != lag_roots.size:
-        raise ValueError('lag roots must be positive and distinct')
+    k, Q, lag_roots = checked_table(k, Q, lag_roots)
     n_terms = 3 + lag_roots.size
     if 2 * k.size < n_terms:
         raise ValueError(f'{k.size} reduced frequencies are too few to fit {n_terms} terms')
