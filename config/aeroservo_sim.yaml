@@ -27,6 +27,9 @@
     timeout_policy: hold           # hold | stop
     max_timeouts: 10               # timeouts in a row that end the run (state timeout); 0: never
     lockstep_reliability: reliable # reliable | best_effort (faster; tagged resends)
+    wait_for_readers: ["recorder_node"]  # lockstep: wait for these readers' acknowledgements
+    reader_ack_window: 400         # steps between those waits (history 1000)
+    reader_ack_timeout: 10.0       # s (wall), longest wait; then the plant gives up waiting
     resend_timeout: 0.02           # s (wall), lockstep resend of the tagged sensors
     stale_command_timeout: 0.05    # s (wall), realtime
     realtime_timing: thread        # thread (sleeps to absolute deadlines) | timer (rclpy timer)
@@ -34,6 +37,7 @@
     catch_up_limit: 200            # most steps run in one wake-up; beyond: dropped, counted missed
     run_id: ""                     # aeroservo-sim run sets it; "": the plant makes one
     safe_command: [0.0]
+    command_limit: 0.0             # the controller's |u| limit, for the time at the limit (run sets it)
     start_paused: false
     cpus: ""                       # taskset -c list for the process, e.g. "1"; "": unchanged
     realtime_priority: 0           # 1..99: SCHED_FIFO (needs CAP_SYS_NICE); 0: normal

@@ -243,3 +243,121 @@ def test_outputs_by_region_are_the_masked_products(conner, outputs):
             assert got.shape == want.shape and got.tobytes() == want.tobytes()
         assert np.isnan(_outputs_by_region(sub, X, R, bad)[7]).any()
     assert (_single_state_outputs(sub, np.unique(R)) is None) == (outputs == 'acceleration')
+
+
+def test_single_state_outputs_compiled_and_numpy_agree(conner, monkeypatch):
+    # the outputs that read one state: the compiled pass over the rows and its numpy twin
+    # (without numba) give the same bits as the per-region products
+    from aeroservo_sim.engine import kernels
+    from aeroservo_sim.engine.simulate import _outputs_by_region, input_rows, one_cycle_flap
+    sub = RuntimeDatabase(conner, 1e-3, speeds=[]).get(17.447)
+    flap = [one_cycle_flap(conner, np.radians(8), 3.0)]
+    U = input_rows(conner, flap, sub, 3000, 1e-3, extra=1)
+    W = input_rows(conner, flap, sub, 3000, 1e-3, extra=1, where='instant')
+    X, R = kernels.run(sub, np.zeros(sub.n_states), U[:3000], 'event', conner.limits,
+                       conner.n)[:2]
+    X = X.copy()
+    X[9] = -0.0                                           # a -0 state comes out +0
+    W = W[:len(X)]
+    want = _mask_products(sub, X, R, W)
+    got = {}
+    for compiled in (True, False):
+        monkeypatch.setattr(kernels, 'HAVE_NUMBA', compiled and kernels.HAVE_NUMBA)
+        got[compiled] = _outputs_by_region(sub, X, R, W)
+        assert got[compiled].tobytes() == want.tobytes()
+
+
+def test_parameters_are_the_product(conner):
+    # result_from_run's nonlinear parameters, bit for bit (signs of zeros too) X @ Cv.T: the
+    # flap angle of a freeplay reads one state (no product is formed); a parameter of two
+    # states, a zero row and a non-finite first state take (or agree with) the product
+    from aeroservo_sim.engine import kernels
+    from aeroservo_sim.engine.simulate import _parameters_of, input_rows, one_cycle_flap
+    sub = RuntimeDatabase(conner, 1e-3, speeds=[]).get(17.447)
+    flap = [one_cycle_flap(conner, np.radians(8), 3.0)]
+    U = input_rows(conner, flap, sub, 3000, 1e-3, extra=1)
+    X = kernels.run(sub, np.zeros(sub.n_states), U[:3000], 'event', conner.limits,
+                    conner.n)[0]
+    assert np.any(X[:, np.flatnonzero(sub.Cv[0])[0]] == 0) and np.any(X < 0)
+    neg = X.copy()
+    neg[5] = -0.0                                         # a -0 state: +0, as BLAS sums it
+    two = np.vstack([sub.Cv, -2.5 * sub.Cv, np.zeros_like(sub.Cv)])
+    mixed = two.copy()
+    mixed[1, 0] = 0.75                                    # two states: the product
+    bad = X.copy()
+    bad[0, 3] = np.nan
+    for Cv, x in ((sub.Cv, X), (sub.Cv, neg), (two, X), (mixed, X), (two, bad), (two, X[:0])):
+        got, want = _parameters_of(Cv, x), x @ Cv.T
+        assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def test_pilot_inputs_are_their_formulas():
+    # PilotInput.sample evaluates a windowed shape only inside its window: the same values as
+    # the formula over every time (np.where), signs of zeros too, for arrays of any shape and
+    # scalars, windows cut by the record's ends or outside it
+    from aeroservo_sim.engine.disturbances import PilotInput
+
+    def formula(d, t):
+        t = np.asarray(t, float)
+        tau = t - d.start
+        a = d.amplitude
+        if d.shape == 'one_cycle':
+            on = (tau >= 0) & (tau < 1.0 / d.frequency)
+            return np.where(on, a * np.sin(2 * np.pi * d.frequency * tau), 0.0)
+        on = (tau >= 0) & (tau < d.duration)
+        if d.shape == 'sine':
+            return np.where(on, a * np.sin(2 * np.pi * d.frequency * tau), 0.0)
+        rate = (d.frequency_end - d.frequency) / d.duration
+        return np.where(on, a * np.sin(2 * np.pi * (d.frequency * tau + 0.5 * rate * tau * tau)),
+                        0.0)
+    t = np.arange(10001) * 1e-3
+    times = [t, t + 0.5e-3, t.reshape(73, 137), t[::-1], np.array([]), 0.1234, 2.0, -1.0,
+             np.float64(0.05)]
+    for shape in ('one_cycle', 'sine', 'chirp'):
+        for start, amplitude in ((0.0, 0.35), (0.0137, -1.7), (-0.2, 2.0), (9.9, 1e-3),
+                                 (20.0, 1.0)):
+            d = PilotInput('u', shape, amplitude, start, duration=0.61, frequency=3.0,
+                           frequency_end=11.0)
+            for tt in times:
+                got, want = d.sample(tt), formula(d, tt)
+                assert np.shape(got) == np.shape(want)
+                assert np.asarray(got).tobytes() == np.asarray(want).tobytes()
+
+
+def _straightforward_subsystems(model, speed, dt):
+    """build_subsystems as one region at a time gives it: aeroelastic_system, then zoh."""
+    from aeroservo_sim.model.statespace import aeroelastic_system
+    systems = [aeroelastic_system(model, speed, r) for r in range(len(model.regions))]
+    out = {k: np.stack([getattr(s, k) for s in systems]) for k in ('A', 'B', 'c', 'C', 'D',
+                                                                   'y0')}
+    zs = [zoh(s.A, s.B, s.c, dt) for s in systems]
+    out.update({k: np.stack([z[i] for z in zs]) for i, k in enumerate(('Ad', 'Bd', 'cd'))})
+    out['Cv'] = systems[-1].Cv
+    return out, systems
+
+
+def test_regions_sharing_an_airspeed_are_the_single_region_systems(conner):
+    # build_subsystems computes the terms the regions of an airspeed share once
+    # (aeroelastic_systems): the same arrays, bit for bit, as one region at a time; with
+    # and without aerodynamics, with the gust columns, for the actuated model too
+    from aeroservo_sim.model.statespace import aeroelastic_systems
+    actuated = load_model(os.path.join(os.path.dirname(conner.source), 'conner_actuated.yaml'))
+    raw = dict(conner.raw)
+    raw['aerodynamics'] = {'type': 'none'}
+    still = model_from_dict(raw, conner.source, os.path.dirname(conner.source))
+    for model in (conner, actuated, still):
+        for speed in (3.1, 17.447, 23.83):
+            want, systems = _straightforward_subsystems(model, speed, 1e-3)
+            sub = build_subsystems(model, speed, 1e-3)
+            for key, value in want.items():
+                assert getattr(sub, key).tobytes() == value.tobytes(), key
+            assert (sub.states, sub.inputs, sub.outputs) == (systems[0].states,
+                                                             systems[0].inputs,
+                                                             systems[0].outputs)
+            for one, shared in zip(systems, aeroelastic_systems(model, speed)):
+                for key in ('A', 'B', 'c', 'C', 'D', 'y0', 'Cv'):
+                    assert getattr(one, key).tobytes() == getattr(shared, key).tobytes()
+                assert (one.region, one.speed, one.states) == (shared.region, shared.speed,
+                                                               shared.states)
+    with pytest.raises(ValueError, match='airspeed'):
+        aeroelastic_systems(conner, 0.0)

@@ -12,8 +12,9 @@ from std_srvs.srv import Trigger
 
 from aeroservo_sim.nodes import qos
 from aeroservo_sim.nodes.arrays import make_array
-from aeroservo_sim.testing.ros import (Probe, controller_process as controller, paused_at,
-                                       plant_process as plant, wait_for)
+from aeroservo_sim.testing.ros import (Probe, controller_process as controller,
+                                       later_reports, paused_at, plant_process as plant,
+                                       wait_for)
 
 
 def last(status):
@@ -86,8 +87,8 @@ def test_lockstep_stall_with_stop_policy_stops_with_a_diagnostic(ros_domain, tmp
                     assert wait_for(lambda: last(status).get('state') == 'timeout', 10.0), \
                         p.logs()
                     steps = last(status)['steps']
-                    time.sleep(0.5)
-                    assert last(status)['steps'] == steps     # no more stepping
+                    # no more stepping: the plant's own next reports say so
+                    assert [s['steps'] for s in later_reports(status)] == [steps] * 3
                 finally:
                     c.proc.send_signal(signal.SIGCONT)
         assert 'stopping (timeout_policy stop)' in p.logs()
@@ -110,20 +111,15 @@ def test_realtime_stale_command_replaced_by_safe_command(ros_domain, tmp_path, t
             r = probe.pause(True)
             assert r.success
             step = paused_at(r.message)
-            time.sleep(0.3)
             assert wait_for(lambda: last(status)['state'] == 'paused', 5.0)
-            assert last(status)['steps'] == step
+            assert [(s['state'], s['steps']) for s in later_reports(status)] == \
+                [('paused', step)] * 3
             assert probe.call(Trigger, '/plant_node/reset').success
-            assert last_steps_after(status, 0.3) == 0
+            assert [s['steps'] for s in later_reports(status)][-2:] == [0, 0]
             probe.pause(False)
             assert wait_for(lambda: last(status)['steps'] > 100, 10.0)
             assert p.alive
         assert 'using safe_command' in p.logs()
-
-
-def last_steps_after(status, seconds):
-    time.sleep(seconds)
-    return last(status)['steps']
 
 
 def test_divergence_publishes_diverged_and_stops(ros_domain, tmp_path):
@@ -132,7 +128,6 @@ def test_divergence_publishes_diverged_and_stops(ros_domain, tmp_path):
         with plant(ros_domain, tmp_path, mode='freerun', speed=30.0, status_period=0.1) as p:
             assert wait_for(lambda: last(status).get('state') == 'diverged', 30.0), p.logs()
             steps = last(status)['steps']
-            time.sleep(0.5)
-            assert last(status)['steps'] == steps and p.alive
+            assert [s['steps'] for s in later_reports(status)] == [steps] * 3 and p.alive
         assert 'diverged at t =' in p.logs()
         assert 'Traceback' not in p.logs()

@@ -98,6 +98,41 @@ def test_forged_status_and_plant_info_are_ignored_and_named(tmp_path, conner):
 
 
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
+def test_a_complete_run_exits_0_after_a_burst_of_parameter_calls(tmp_path, mode):
+    """Issue 27 item 7: a burst of parameter-service calls in flight while the run ends must
+    not abort the teardown (seen before: signal 6 from ``executor.shutdown()``, "Failed to
+    clear the on new request callback for service"). The calls go on, unanswered ones piling
+    up, until the run has ended: every node must still exit 0.
+    """
+    from rcl_interfaces.msg import Parameter, ParameterValue
+    from rcl_interfaces.srv import GetParameters, ListParameters, SetParameters
+    with isolated_domain() as domain, Probe(domain, name='burster') as probe:
+        get = probe.client(GetParameters, '/plant_node/get_parameters')
+        listing = probe.client(ListParameters, '/plant_node/list_parameters')
+        setting = probe.client(SetParameters, '/plant_node/set_parameters')
+        bogus = Parameter(name='no_such_parameter',
+                          value=ParameterValue(type=3, double_value=1.0))
+        run = _start_run(tmp_path, '--domain', str(domain), '--mode', mode,
+                         '--duration', '3.0', '--json')
+        assert get.wait_for_service(timeout_sec=120), 'the plant never offered its services'
+        calls, t_end = 0, time.monotonic() + 240
+        while run.poll() is None and time.monotonic() < t_end:
+            for _ in range(20):
+                get.call_async(GetParameters.Request(names=['speed']))
+                listing.call_async(ListParameters.Request())
+                setting.call_async(SetParameters.Request(parameters=[bogus]))
+                calls += 3
+            time.sleep(0.002)
+        out, err = run.communicate(timeout=120)
+    assert calls > 1000
+    assert run.returncode == 0, err[-3000:]
+    summary = json.loads(out)
+    assert summary['succeeded'] and summary['status']['state'] == 'finished'
+    assert set(summary['exit_codes'].values()) == {0}, summary['exit_codes']
+    assert 'Failed to clear' not in err
+
+
+@pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_a_killed_recorder_leaves_a_readable_bag(tmp_path, mode):
     # SIGKILL of the recorder mid-run: the run says so (non-zero), and the bag is rebuilt
     # from the recorder's last checkpoint (every 0.5 s): rosbags reads it, and at most the

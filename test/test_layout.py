@@ -89,11 +89,12 @@ def test_no_import_cycles():
 # core is inputs < aero < model < engine < analysis; importers and studies build on it; the ROS
 # side (runtime, bags, nodes, graph) and the CLI sit on top.
 _BASE = {'base', 'inputs'}
-_CORE = _BASE | {'aero', 'model', 'engine', 'analysis'}
+_CORE = _BASE | {'aero', 'structure', 'model', 'engine', 'analysis'}
 ALLOWED = {
     'base': {'base'},
     'inputs': _BASE,
     'aero': _BASE | {'aero'},
+    'structure': _BASE | {'structure'},
     'model': _BASE | {'aero', 'model'},
     'engine': _BASE | {'aero', 'model', 'engine'},
     'analysis': _CORE,
@@ -107,7 +108,8 @@ ALLOWED = {
     'testing': _CORE | {'runtime', 'bags', 'nodes', 'testing'},
 }
 #: The numerical core and the plain-Python helpers: no rclpy.
-NO_ROS = ('base', 'inputs', 'aero', 'model', 'engine', 'analysis', 'importers', 'study',
+NO_ROS = ('base', 'inputs', 'aero', 'structure', 'model', 'engine', 'analysis', 'importers',
+          'study',
           'runtime', 'bags')
 
 

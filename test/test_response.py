@@ -121,3 +121,24 @@ def test_moving_coordinates_decided_as_the_exact_spread():
         spread = [float(np.std(x[:, i])) for i in range(x.shape[1])]
         assert response._moving(x, spread) == response._moving(x)
     assert response._moving(cases[-2], [0.0] * 4) == response._moving(cases[-2]) == [0, 1, 2]
+
+
+def test_the_command_log_gives_command_summary_of_its_rows():
+    """The plant's log of the command of each step (blocks of 8192 rows, crossed here)
+    summarizes as command_summary does on the same rows, and a reset forgets them.
+    """
+    from aeroservo_sim.analysis.response import CommandLog, command_summary
+    rng = np.random.default_rng(3)
+    u = np.clip(rng.normal(0, 0.1, (20000, 2)), -0.2, 0.2)
+    log = CommandLog(2)
+    for k, row in enumerate(u, start=5):
+        log.add(k, row)
+    assert len(log) == 20000
+    first, rows = log.values()
+    assert first == 5 and np.array_equal(rows, u)
+    want = command_summary((5 + np.arange(20000)) * 1e-3, u, ['a', 'b'], None, 0.2,
+                           {'a': 'rad'})
+    got = log.summary(1e-3, ['a', 'b'], 0.2, {'a': 'rad'})
+    assert got == want and got['a']['time_at_limit'] > 0 and got['b']['unit'] == ''
+    log.clear()
+    assert len(log) == 0 and log.values()[1].shape == (0, 2)

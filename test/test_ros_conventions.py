@@ -23,8 +23,8 @@ from aeroservo_sim.nodes.arrays import make_array
 from aeroservo_sim.engine.simulate import simulate
 from aeroservo_sim.testing import CONNER, GAIN, SOURCE_ROOT
 from aeroservo_sim.testing.ros import (Probe, assert_clean_exit, controller_process,
-                                       plant_process, quiet, run_cli, statuses,
-                                       wait_for)
+                                       later_reports, plant_process, quiet, run_cli,
+                                       statuses, wait_for)
 
 DEEP = QoSProfile(depth=100000, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -195,11 +195,10 @@ def test_a_managed_lifecycle_plant(ros_domain, tmp_path):
             assert _transition(probe, Transition.TRANSITION_ACTIVATE)
             assert wait_for(lambda: statuses(status)[-1]['steps'] > 1000, 20.0), p.logs()
             assert _transition(probe, Transition.TRANSITION_DEACTIVATE)
-            time.sleep(0.3)
-            held = statuses(status)[-1]['steps']
-            time.sleep(0.5)
-            assert statuses(status)[-1]['steps'] == held and \
-                statuses(status)[-1]['state'] == 'paused'
+            # the plant's own reports after the transition: paused, and not stepping
+            reports = later_reports(status, 4)[1:]
+            assert {(s['state'], s['steps']) for s in reports} == \
+                {('paused', reports[0]['steps'])}
             assert _transition(probe, Transition.TRANSITION_CLEANUP)
             assert wait_for(lambda: probe.node.count_publishers('/sensors') == 0, 10.0)
             assert _lifecycle_state(probe) == 'unconfigured'

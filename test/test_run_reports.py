@@ -81,3 +81,25 @@ def test_a_law_that_raises_ends_the_run_with_its_error(tmp_path):
                              'badlaws:Raises failed at step 51, t = 0.051 s: ValueError: '
                              'gain schedule out of range (at '), reason
     assert 'badlaws.py:7 in step' in reason
+
+
+def test_run_gives_the_command_statistics_without_a_recording(tmp_path):
+    """Issue 25 item 1: ``run`` without ``--record`` still reports the command (the plant
+    keeps the command of each step): in lockstep the figures of the offline run of the same
+    law, model and airspeed (lockstep is simulate bit for bit; the plant holds N commands,
+    simulate N + 1 samples, so the RMS is compared to 1e-3).
+    """
+    p = run_cli(tmp_path, 'run', '--mode', 'lockstep', '--model', ACTUATED, '--speed', '28',
+                '--controller', SUPPRESSION, '--duration', '2', '--initial', 'alpha=0.05',
+                '--json')
+    assert p.returncode == 0, p.stdout + p.stderr
+    online = json.loads(p.stdout)['commands']['actuator_command']
+    s = run_cli(tmp_path, 'simulate', '--model', ACTUATED, '--speed', '28', '--controller',
+                SUPPRESSION, '--duration', '2', '--initial', 'alpha=0.05', '--json')
+    assert s.returncode == 0, s.stdout + s.stderr
+    offline = json.loads(s.stdout)['commands']['actuator_command']
+    assert online['samples'] == 2000 and online['unit'] == offline['unit'] == 'rad'
+    assert online['limit'] == offline['limit'] == pytest.approx(np.radians(15.0))
+    assert online['peak'] == offline['peak'] > 0
+    assert online['rms'] == pytest.approx(offline['rms'], rel=1e-3)
+    assert online['time_at_limit'] == pytest.approx(offline['time_at_limit'], abs=1.5e-3)

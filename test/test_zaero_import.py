@@ -112,7 +112,7 @@ def test_deck_cards():
     assert [s.kind for s in deck.splines] == ['beam', 'beam', 'beam', 'rigid']
     assert deck.splines[0].grids == list(range(1, 51)) and deck.splines[0].cp == 70
     table = deck.nonlinear_tables()[0]
-    assert table.parameters == [('FORCET1', 1, 1.0), ('FORCET1', 8001, 1.0)]
+    assert table.parameters == [[('FORCET1', 1, 1.0)], [('FORCET1', 8001, 1.0)]]   # terms each
     np.testing.assert_array_equal(table.systems[:, 0], [400, 400, 300, 300])
     g25 = deck.dmi['MODALG25'].ravel()
     assert g25.size == 15 and g25[1] == pytest.approx(-57.89515686)

@@ -65,7 +65,7 @@ def test_deck_stops_at_its_first_unsupported_card():
         import_zaero(DECK)
     text = str(exc.value)
     assert '\n' not in text
-    assert text.startswith(DECK + ': ATTACH (line 217)')
+    assert text.startswith(DECK + ': CPFACT (line 223)')     # ATTACH (line 217) is read
     assert 'is not supported by this importer' in text
 
 
@@ -73,7 +73,7 @@ def test_import_verb_one_line(capsys, tmp_path):
     code = main(['import-zaero', DECK, '-o', str(tmp_path / 'out')])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
-    assert len(err) == 1 and 'kussner.inp' in err[0] and 'ATTACH (line 217)' in err[0]
+    assert len(err) == 1 and 'kussner.inp' in err[0] and 'CPFACT (line 223)' in err[0]
     assert not (tmp_path / 'out').exists()
 
 

@@ -17,6 +17,14 @@ a point at chordwise offset x from the axis moves by ``w(y) - theta(y) x`` along
 small rotation r about the grids' centroid) that fits the grids' translations and rotations in
 least squares; ``u(P) = t + r x (P - c)``. It reproduces any rigid-body motion exactly.
 
+``surface_spline`` (ZAERO/Nastran SPLINE1, the infinite-plate or thin-plate surface spline of
+Harder and Desmarais): the displacement normal to the spline plane (the xy plane of its
+coordinate system) is ``w(x, y) = a0 + a1 x + a2 y + sum_i F_i r_i^2 ln r_i^2`` with r_i the
+distance in the plane to grid i, the F_i (point forces on an infinite plate) and the a's fixed
+by the grids' normal translations and force and moment equilibrium (sum F_i = sum F_i x_i =
+sum F_i y_i = 0). Only the grids' normal translations enter (as in Nastran); slopes follow
+from the spline itself.
+
 References
 ----------
 R. L. Harder and R. N. Desmarais, "Interpolation Using Surface Splines", J. Aircraft 9(2), 1972.
@@ -25,7 +33,7 @@ MSC Nastran Aeroelastic Analysis User's Guide, ch. 2.3 (splines: SPLINE2 beam sp
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-__all__ = ['GridSet', 'beam_spline', 'rigid_spline', 'normal_operators']
+__all__ = ['GridSet', 'beam_spline', 'rigid_spline', 'surface_spline', 'normal_operators']
 
 
 class GridSet:
@@ -150,6 +158,76 @@ def rigid_spline(grids, grid_ids, points):
     for m, d in enumerate(pts):
         G[m] = t + np.cross(r.T, d).T         # r x d for every column
     return G
+
+
+def _plate_kernel(d2):
+    """r^2 ln r^2 of squared distances (0 at r = 0)."""
+    out = np.zeros_like(d2)
+    pos = d2 > 0
+    out[pos] = d2[pos] * np.log(d2[pos])
+    return out
+
+
+def surface_spline(grids, grid_ids, frame, points, dz=0.0):
+    """Infinite-plate surface spline operator (see the module docstring).
+
+    Parameters
+    ----------
+    grids : GridSet
+    grid_ids : list of int
+        The spline's structural grids: at least three, not all on one line of the plane, no
+        two at the same point of the plane.
+    frame : CoordinateSystem-like
+        ``origin`` and ``axes`` (rows x, y, z in basic); the spline plane is its xy plane and
+        w is along its z axis.
+    points : ndarray (m, 3)
+        Basic coordinates of the aerodynamic points (projected on the plane).
+    dz : float
+        A smoothing term added to the diagonal of the kernel matrix of the normalized
+        coordinates (the grids scaled by their largest extent in the plane); 0 (default)
+        interpolates the grids exactly. Not Nastran's DZ scaling: the importer takes DZ = 0
+        only.
+
+    Returns
+    -------
+    ndarray (m, 3, n_dof)
+
+    References
+    ----------
+    R. L. Harder and R. N. Desmarais, "Interpolation Using Surface Splines", J. Aircraft 9(2),
+    1972, pp. 189-191.
+    """
+    axes = np.asarray(frame.axes, float)
+    origin = np.asarray(frame.origin, float)
+    xy = ((np.asarray([grids.positions[grids.index(g)] for g in grid_ids]) - origin)
+          @ axes.T)[:, :2]
+    n = xy.shape[0]
+    scale = max(float(np.ptp(xy, axis=0).max()), 1e-300)
+    u = xy / scale                       # dimensionless: the kernel's log is scale-free
+    if n < 3 or np.linalg.matrix_rank(np.hstack([np.ones((n, 1)), u]), tol=1e-9) < 3:
+        raise ValueError(f'surface spline grids {list(grid_ids)} do not span a plane (at least '
+                         'three grids not on one line)')
+    d2 = ((u[:, None, :] - u[None, :, :]) ** 2).sum(-1)
+    off = d2 + np.eye(n)
+    if np.any(off < 1e-18):
+        raise ValueError(f'surface spline grids {list(grid_ids)}: two grids lie at the same '
+                         'point of the spline plane')
+    A = np.zeros((n + 3, n + 3))
+    P = np.hstack([np.ones((n, 1)), u])
+    A[:3, 3:] = P.T
+    A[3:, :3] = P
+    A[3:, 3:] = _plate_kernel(d2) + float(dz) / scale ** 2 * np.eye(n)
+    # rows: normal translation of each grid from the g-set
+    W = np.zeros((n, grids.n_dof))
+    for i, g in enumerate(grid_ids):
+        W[i] = axes[2] @ grids.basic_operator(g)[:3]
+    rhs = np.vstack([np.zeros((3, grids.n_dof)), W])
+    coef = np.linalg.solve(A, rhs)                     # a0, a1, a2, F_1..F_n per g-set DOF
+    p = ((np.asarray(points, float) - origin) @ axes.T)[:, :2] / scale
+    dp = ((p[:, None, :] - u[None, :, :]) ** 2).sum(-1)
+    E = np.hstack([np.ones((p.shape[0], 1)), p, _plate_kernel(dp)])   # (m, n + 3)
+    w = E @ coef                                        # (m, n_dof)
+    return w[:, None, :] * axes[2][None, :, None]
 
 
 def normal_operators(boxes, spline_ops, eps=1e-3):

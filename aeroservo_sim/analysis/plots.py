@@ -57,6 +57,15 @@ def save(fig, path):
         _plt().close(fig)
 
 
+def _ylabel(name, unit, width=30):
+    """``name [unit]`` wrapped onto lines of ``width`` characters (an output's label, ``wing
+    tip vertical acceleration (grid 63)``, is longer than a panel is high).
+    """
+    import textwrap
+    text = f'{name} [{unit}]' if unit else name
+    return textwrap.fill(text, width) if len(text) > width else text
+
+
 def _display(values, unit):
     """Angles in degrees on plots; everything else as is."""
     if unit == 'rad':
@@ -169,7 +178,7 @@ def time_history_figure(t, series, path, title='', regions=None, commands=None,
         vals, u = _display(np.asarray(values), unit)
         rms = float(np.std(vals[settled])) if settled.any() else float('nan')
         ax.plot(t, vals, lw=0.8, label=f'RMS {rms:.3g}{" " + u if u else ""} (settled)')
-        ax.set_ylabel(f'{name} [{u}]' if u else name)
+        ax.set_ylabel(_ylabel(name, u), fontsize=9 if len(name) > 12 else None)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc='upper right')
     for i, (name, unit, values) in enumerate(commands):
@@ -366,6 +375,7 @@ def bag_figure(series, summary, path, title=''):
     from scipy.signal import welch
     t, names, units = series['t'], series['names'], series['units']
     sig, rates = series['signals'], series['rates']
+    labels = series.get('labels') or {}          # what a person reads (the model's labels)
     settle = summary.get('settle_time', t[0])
     settled = t >= settle - 1e-12
     rows = max(len(names), 3)
@@ -392,7 +402,7 @@ def bag_figure(series, summary, path, title=''):
                 label=f'RMS {rms:.3g}{" " + u if u else ""} (settled)')
         ax.legend(fontsize=7, loc='upper right')
         ax.axvline(settle, color='0.4', ls=':', lw=1.0)
-        ax.set_ylabel(f'{n} [{u}]' if u else n)
+        ax.set_ylabel(_ylabel(labels.get(n, n), u, 34), fontsize=9 if n in labels else None)
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis='y', style='sci', scilimits=_SCILIMITS)
         if i == 0:
@@ -426,13 +436,13 @@ def bag_figure(series, summary, path, title=''):
         xv, xu = shown[xn]
         if yn.endswith('_dot'):
             yv, yu = shown_rate[xn], _rate_unit(xu)
-            ylabel = f'd{xn}/dt [{yu}]'
+            ylabel = f'd{xn}/dt [{yu}]' if xn not in labels else f'its rate [{yu}]'
         else:
             yv, yu = shown[yn]
             ylabel = f'{yn} [{yu}]'
         ax.plot(xv[~settled], yv[~settled], lw=0.4, color='0.7', label='transient')
         ax.plot(xv[settled], yv[settled], lw=0.6, color='C3', label='settled')
-        ax.set_xlabel(f'{xn} [{xu}]')
+        ax.set_xlabel(_ylabel(labels.get(xn, xn), xu, 48))
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis='both', style='sci', scilimits=_SCILIMITS)
@@ -461,7 +471,8 @@ def bag_figure(series, summary, path, title=''):
             ax.axvline(f0, color='C3', ls='--', lw=0.8, label=f'{f0:.2f} Hz')
             ax.legend(fontsize=7, loc='upper right')
         ax.set_xlim(0, fmax)
-        ax.set_ylabel(f'PSD {n} [{_psd_unit(u)}]')
+        ax.set_ylabel(f'PSD {n} [{_psd_unit(u)}]' if n not in labels else
+                      f'PSD [{_psd_unit(u)}]')
         ax.grid(alpha=0.3, which='both')
         if i == 0:
             ax.set_title('power spectral density (settled part)', fontsize=10)

@@ -42,7 +42,7 @@ import numpy as np
 from scipy.fft import rfft
 
 __all__ = ['ResponseSummary', 'summarize', 'settled_slice', 'dominant_frequency', 'classify',
-           'REGIMES', 'summary_from_arrays', 'region_report', 'command_summary']
+           'REGIMES', 'summary_from_arrays', 'region_report', 'command_summary', 'CommandLog']
 
 REGIMES = ('rest', 'decay', 'periodic_lco', 'chaotic', 'harmonic_lco', 'divergent')
 HARMONIC_FRACTION = 0.99
@@ -301,6 +301,56 @@ def region_report(model, t, region, speed):
             'final_region': model.region_names[final],
             'final_region_growth_rate': rates[final],
             'unstable_regions': sorted(r for r, g in rates.items() if g > 0)}
+
+
+class CommandLog:
+    """The command applied at each step of a running plant, kept for :func:`command_summary`
+    at the end of a run (the same figures ``analyze`` gives from a bag, without one).
+
+    Rows are stored in blocks of :attr:`BLOCK` steps: adding one is O(1) and allocates only
+    once per block; a 1 kHz hour of one channel is 29 MB.
+
+    Parameters
+    ----------
+    n : int
+        Command channels.
+    """
+
+    BLOCK = 8192
+
+    def __init__(self, n):
+        self.n = n
+        self.clear()
+
+    def clear(self):
+        """Forget every row (a reset of the run)."""
+        self._blocks, self._fill, self._first = [], self.BLOCK, None
+
+    def add(self, k, u):
+        """The command ``u`` held over step ``k`` (steps are added in order, once each)."""
+        if self._first is None:
+            self._first = k
+        if self._fill == self.BLOCK:
+            self._blocks.append(np.empty((self.BLOCK, self.n)))
+            self._fill = 0
+        self._blocks[-1][self._fill] = u
+        self._fill += 1
+
+    def __len__(self):
+        return max(len(self._blocks) - 1, 0) * self.BLOCK + (self._fill if self._blocks else 0)
+
+    def values(self):
+        """``(first step, ndarray (N, n))`` of the rows added."""
+        if not self._blocks:
+            return 0, np.zeros((0, self.n))
+        rows = np.concatenate(self._blocks)[:len(self)]
+        return self._first, rows
+
+    def summary(self, dt, names, limit=None, units=None):
+        """:func:`command_summary` of the rows added, at times ``k dt``."""
+        first, rows = self.values()
+        t = (first + np.arange(len(rows))) * dt
+        return command_summary(t, rows, names, None, limit, units)
 
 
 def command_summary(t, commands, names, settle_time=None, limit=None, units=None):

@@ -53,6 +53,8 @@ def bag_series(bag):
                                'coordinates are unknown)')
     kinds = {s['name']: s.get('kind') for s in info.get('sensors', [])}
     sensor_units = {s['name']: s.get('unit', '') for s in info.get('sensors', [])}
+    labels = {s['name']: s['label'] for s in info.get('sensors', [])
+              if s.get('label') and s['label'] != s['name']}
     coords = [c['name'] for c in info.get('coordinates', [])]
     units = {c['name']: c.get('unit', '') for c in info.get('coordinates', [])}
     names = [c for c in coords if c in sensors.channels and kinds.get(c) == 'displacement']
@@ -116,7 +118,8 @@ def bag_series(bag):
     return {'t': t, 'names': names, 'units': units, 'signals': signals, 'ref': ref,
             'ref_name': ref_name, 'region': region,
             'region_names': list(info.get('regions', [])), 'rates': rates, 'dt': dt,
-            'time_axis': time_axis, 'commands': commands, 'speeds': speeds}
+            'time_axis': time_axis, 'commands': commands, 'speeds': speeds,
+            'labels': {n: labels[n] for n in names if n in labels}}
 
 
 def _commands(bag, sensors, index):

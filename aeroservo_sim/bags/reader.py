@@ -164,6 +164,51 @@ class BagData:
             values = [v for v in values if v.get('run_id') == run_id]
         return values[-1] if values else None
 
+    def recording(self):
+        """The account of the steps the recording holds and missed per topic.
+
+        The recorder's own (``aeroservo_sim.recorder`` in the metadata, ``source``
+        ``'recorder'``), else one made from the bag's content (``'content'``: a recovered
+        bag, or one of an older recorder): see
+        :meth:`aeroservo_sim.runtime.recording.StepLedger.report`. Topics are named as
+        recorded (``'/sensors'``).
+
+        Returns
+        -------
+        dict
+            ``last_step``, ``expected``, ``recorded``, ``missed`` (per topic), ``complete``,
+            ``unpublished``, ``source``.
+        """
+        try:
+            recorder = json.loads(self.custom_data.get(CUSTOM_PREFIX + 'recorder') or '{}')
+        except ValueError:
+            recorder = {}
+        steps = recorder.get('steps') if isinstance(recorder, dict) else None
+        if isinstance(steps, dict) and isinstance(steps.get('missed'), dict):
+            return {**steps, 'source': 'recorder'}
+        from ..runtime.recording import StepLedger
+        kinds = {'clock': 'clock', 'sensors': 'tagged', 'nonlinear_parameters': 'tagged',
+                 'state': 'tagged', 'region': 'counted', 'actuator_command': 'command'}
+        present = {key: td for key, td in self.topics.items() if key in kinds and len(td)}
+        ledger = StepLedger({td.topic: kinds[key] for key, td in present.items()})
+        ledger.published.update(td.topic for td in present.values())
+        dt = (self.plant_info or {}).get('dt')
+        if isinstance(dt, (int, float)) and dt > 0:
+            ledger.dt_ns = dt * 1e9
+        for key, td in present.items():
+            if kinds[key] == 'clock':
+                for stamp in np.round(np.asarray(td.values, float) * 1e9).astype(np.int64):
+                    ledger.clock(td.topic, int(stamp))
+            elif kinds[key] == 'counted':
+                ledger.counts[td.topic] = len(td) + td.duplicates
+            else:
+                for tag in td.tags:
+                    ledger.message(td.topic, step=int(tag) if tag >= 0 else None)
+        last = self.status()
+        if last is not None:
+            ledger.plant_status(last.get('steps'))
+        return {**ledger.report(), 'source': 'content'}
+
 
 # -- reading -------------------------------------------------------------------------------
 def bag_error(path, what):

@@ -38,7 +38,8 @@ def analyze_bag(path, settle_time=None, bag=None):
         ``region_switches``, ``status`` (as ``summary_from_arrays``), and ``speed``, ``dt``,
         ``switching``, ``events`` (None: not recorded), ``diverged_at``; plus ``bag``,
         ``model_hash``, ``reference``, ``messages`` (per topic), ``duplicates``,
-        ``time_axis``.
+        ``time_axis``, ``recording`` (the steps recorded and missed per topic, ``complete``:
+        :meth:`~aeroservo_sim.bags.reader.BagData.recording`).
 
     Raises
     ------
@@ -66,6 +67,10 @@ def analyze_bag(path, settle_time=None, bag=None):
         'reference': s['ref_name'], 'time_axis': s['time_axis'],
         'messages': {k.lstrip('/'): v for k, v in bag.message_counts.items()},
         'duplicates': {k: v.duplicates for k, v in bag.topics.items() if v.duplicates},
+        # the steps the recording missed per topic (complete: none missed)
+        'recording': bag.recording(),
+        # what a person reads for each signal (the model's output labels; ids elsewhere)
+        'labels': s.get('labels') or {},
     })
     from ..analysis.response import command_summary
     controller = bag.controller

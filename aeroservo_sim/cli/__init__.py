@@ -1,8 +1,8 @@
 """``aeroservo-sim``: the command line, a thin argparse layer over the core.
 
 One module per verb (``flutter``, ``simulate``, ``sweep``, ``run``, ``analyze``, ``demo``,
-``study``, ``import_zaero``; ``param``, ``pause``, ``resume``, ``step``, ``reset`` talk to a
-running graph),
+``study``, ``import_zaero``, ``import_nastran``; ``param``, ``pause``, ``resume``, ``step``,
+``reset`` talk to a running graph),
 each with ``register(subparsers)`` and its command function; shared validators in
 :mod:`.validators`, shared output helpers in :mod:`.common`; no verb imports another.
 Bad input gives one line naming the file, field or option, and exit status 2 (no traceback).
@@ -18,7 +18,7 @@ __all__ = ['main', 'build_parser', 'VERBS']
 
 #: The verb modules, in the order of ``--help``.
 VERBS = ('flutter', 'simulate', 'sweep', 'study', 'run', 'analyze', 'demo', 'import_zaero',
-         'param', 'pause', 'resume', 'step', 'reset')
+         'import_nastran', 'param', 'pause', 'resume', 'step', 'reset')
 
 
 class _Parser(argparse.ArgumentParser):
@@ -43,8 +43,11 @@ def build_parser():
 
 
 def main(argv=None):
+    from ..runtime import startup
+    startup.mark('cli', 'main')
     parser = build_parser()
     args = parser.parse_args(argv)
+    startup.mark('cli', 'parsed')
     try:
         return args.func(args)
     except InputError as exc:

@@ -325,12 +325,14 @@ def print_json_or_table(args, out, rows, keys):
         print(' '.join(cells))
 
 
-def print_rms(rms, units):
-    """One line per coordinate: RMS in degrees for angles, else in the coordinate's unit."""
+def print_rms(rms, units, labels=None):
+    """One line per coordinate: RMS in degrees for angles, else in the coordinate's unit;
+    a signal with a label (a model output's) by its label.
+    """
     for name, value in rms.items():
         unit = units.get(name, '')
         shown = f'{np.degrees(value):.4f} deg' if unit == 'rad' else f'{value:.6g} {unit}'
-        print(f'RMS {name}: {shown}')
+        print(f'RMS {(labels or {}).get(name, name)}: {shown}'.rstrip())
 
 
 def print_commands(commands):
@@ -370,17 +372,35 @@ def print_bag_summary(out, info, plot=None, as_json=False):
     if as_json:
         print(json.dumps(out))
         return
-    units = {c['name']: c.get('unit', '') for c in info.get('coordinates', [])}
+    units = {s['name']: s.get('unit', '') for s in info.get('sensors', [])}
+    units.update({c['name']: c.get('unit', '') for c in info.get('coordinates', [])})
     print(f'bag: {out["bag"]} (model {info.get("model", "?")}, hash '
           f'{out.get("model_hash") or "?"})')
     print(f'regime: {out["regime"]}  ({out["steps"]} steps, status {out["status"]}, '
           f'{out["region_switches"]} region switches)')
     print_regions(out)
     print(f'dominant frequency: {out["frequency"]:.3f} Hz (of {out["reference"]})')
-    print_rms(out['rms'], units)
+    print(f'recording: {recording_text(out.get("recording"))}')
+    print_rms(out['rms'], units, out.get('labels'))
     print_commands(out.get('commands'))
     if plot:
         print(f'plot: {plot}')
+
+
+def recording_text(steps):
+    """What a recording holds (:meth:`aeroservo_sim.bags.reader.BagData.recording`), in a
+    line: complete, or the steps it missed per topic.
+    """
+    if not steps:
+        return 'no account of its steps'
+    if steps.get('last_step') is None:
+        return 'INCOMPLETE: no step recorded'
+    n = steps['last_step'] + 1
+    if steps.get('complete'):
+        return f'complete (every one of the {n} steps on every per-step topic)'
+    missed = ', '.join(f'{topic.lstrip("/")} {count} of {steps["expected"][topic]}'
+                       for topic, count in steps['missed'].items() if count)
+    return f'INCOMPLETE: steps missed: {missed}'
 
 
 def show_progress(duration):
@@ -407,6 +427,12 @@ def print_outcome(outcome):
               f'timeouts {status["timeouts"]}')
     if outcome.record:
         print(f'  bag: {outcome.record}')
+        print(f'  recording: {recording_text(outcome.recording)}')
+    waits = (status or {}).get('reader_waits') or {}
+    if waits.get('timeouts'):
+        print(f'  the plant stopped waiting for {", ".join(waits["readers"]) or "its readers"} '
+              f'at step {waits["given_up_at"]} (no acknowledgement within the '
+              'reader_ack_timeout)')
     print_commands(outcome.commands)
 
 

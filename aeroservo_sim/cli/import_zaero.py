@@ -1,4 +1,5 @@
-"""``aeroservo-sim import-zaero DECK -o FOLDER``: a ZAERO NLFLTR deck to a model file.
+"""``aeroservo-sim import-zaero DECK -o FOLDER``: a ZAERO deck to a model file (NLFLTR: its
+regions; a linear flutter deck: one region; see docs/user/zaero_import.md).
 
 Bad input (a missing file, a malformed card, a matrix of the wrong size) gives one line that
 names the file and the card or field, and exit status 2 (raised as :class:`InputError`, which
@@ -17,8 +18,9 @@ __all__ = ['register', 'cmd_import_zaero']
 def register(subparsers):
     """Add the ``import-zaero`` verb to the CLI's subparsers."""
     p = subparsers.add_parser(
-        'import-zaero', help='import a ZAERO NLFLTR deck (with its Nastran f06 / OP4 files) '
-                             'as a model: doublet-lattice GAFs, sub-systems, trim, gust')
+        'import-zaero', help='import a ZAERO deck (with its Nastran f06 / OP4 or free-format '
+                             'modal files) as a model: doublet-lattice GAFs, the NLFLTR '
+                             'sub-systems (one linear region without NLFLTR), trim, gust')
     p.add_argument('deck', type=existing_file, help='the ZAERO input (.inp)')
     p.add_argument('-o', '--output', required=True, metavar='FOLDER',
                    help='folder for the model YAML and its arrays.npz (created)')
@@ -44,6 +46,9 @@ def register(subparsers):
     p.add_argument('--gust-lags', type=positive_int, default=None, metavar='N',
                    help="Roger's method: the gust column's own lag roots, ZAERO's spacing "
                         "(default: Q_hh's)")
+    p.add_argument('--no-picture', dest='picture', action='store_false',
+                   help='do not draw the import picture (<name>_import.png: grids, boxes and '
+                        'the first modes through the splines)')
     p.add_argument('--json', action='store_true', help='print the import report as JSON')
     p.set_defaults(func=cmd_import_zaero)
 
@@ -69,6 +74,14 @@ def cmd_import_zaero(args):
         raise InputError(str(exc), 'import-zaero') from None
     path = write_model(result, args.output, name)
     report = dict(result.report, model=path, timings=result.timings)
+    if args.picture:
+        import time
+        from ..importers import pictures
+        t0 = time.perf_counter()
+        report['picture'] = pictures.import_picture(
+            pictures.geometry_of_zaero(result),
+            pictures.picture_path(args.output, os.path.splitext(name)[0]))
+        result.timings['picture_s'] = time.perf_counter() - t0
     fv = result.report['fit_verification']
     for line in fv['warnings']:
         sys.stderr.write(f'import-zaero: warning: {line}\n')
@@ -91,5 +104,8 @@ def cmd_import_zaero(args):
                   f'{v["name"]} worst {100 * v["worst_norm_error"]:.1f} % of ||Q|| at '
                   f'k = {v["worst_k"]:.3g} ({100 * v["worst_norm_error_at_fitted_k"]:.1f} % '
                   f'at the fitted k), largest element error {v["worst_term_error"]:.3f}')
+        if args.picture:
+            print(f'picture: {report["picture"]} (grids, boxes, the first modes through the '
+                  'splines: look at it before trusting the model)')
         print('timings [s]: ' + ', '.join(f'{k} {v:.2f}' for k, v in result.timings.items()))
     return 0

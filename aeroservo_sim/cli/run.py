@@ -10,7 +10,7 @@ from .common import (add_controller_argument, add_duration_argument, add_schedul
                      add_speed_argument, add_start_arguments, check_output, initial_items,
                      named_gust,
                      print_outcome, run_schedule, show_progress, stop_signals)
-from .validators import cpu_list, domain_id
+from .validators import cpu_list, domain_id, node_name
 
 __all__ = ['register', 'cmd_run']
 
@@ -35,6 +35,10 @@ def register(sub):
     r.add_argument('--lockstep-reliability', choices=RELIABILITIES,
                    help='lockstep QoS (default: the params file, else reliable); best_effort '
                         'is faster, losses are recovered by tagged resends')
+    r.add_argument('--wait-for-reader', action='append', metavar='NODE', dest='wait_for_reader',
+                   type=node_name,
+                   help='lockstep: also wait for the acknowledgements of this node\'s readers '
+                        '(as for the recorder: a lossless record; repeatable)')
     r.add_argument('--namespace', default='', metavar='NS',
                    help='run the graph in namespace NS (several graphs on one ROS domain: '
                         'one namespace each; /clock becomes /NS/clock)')
@@ -87,6 +91,7 @@ def cmd_run(args):
         gust_length=length, gust_delay=delay, trim=args.trim, trim_source=args.trim_source,
         record=args.record, storage=args.storage, cpus=args.cpus,
         lockstep_reliability=args.lockstep_reliability, log_dir=args.log_dir,
+        wait_for_readers=args.wait_for_reader,
         namespace=args.namespace, domain=args.domain,
         schedule=' '.join(schedule.texts()) if schedule else '')
     with stop_signals():

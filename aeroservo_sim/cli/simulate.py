@@ -127,6 +127,7 @@ def cmd_simulate(args):
     out.update({'speed': speed, 'dt': args.dt, 'switching': args.switching,
                 'events': result.events, 'diverged_at': result.diverged_at, **regions})
     out['commands'] = _commands(result, model, ctrl, summary.settle_time)
+    out['outputs'] = output_summary(result, model, summary.settle_time)
     if 'trim' in result.meta:
         out['trim'] = result.meta['trim']
     if schedule:
@@ -136,7 +137,8 @@ def cmd_simulate(args):
     if args.plot:
         from ..analysis.plots import time_history_figure
         units = {c.name: c.unit for c in model.coordinates}
-        series = [(n, units[n], result.coordinate(n)) for n in result.coordinates]
+        series = _output_series(result, model) or [
+            (n, units[n], result.coordinate(n)) for n in result.coordinates]
         commands = [(i.name, i.unit, result.command[:, j]) for j, i in enumerate(model.inputs)]
         time_history_figure(result.t, series, args.plot,
                             title=f'{model.name} at U = {speed:g} m/s: {summary.regime}',
@@ -149,8 +151,41 @@ def cmd_simulate(args):
         print_regions(out)
         print(f'dominant frequency: {summary.frequency:.3f} Hz')
         print_rms(summary.rms, {c.name: c.unit for c in model.coordinates})
+        for o in out['outputs'].values():
+            print(f'RMS {o["label"]}: {o["rms"]:.6g} {o["unit"]}'.rstrip()
+                  + f' (peak {o["peak"]:.6g})')
         print_commands(out['commands'])
     return 0
+
+
+def _declared(model):
+    """The model's outputs other than the default displacement of each coordinate."""
+    coords = {c.name for c in model.coordinates}
+    return [(i, o) for i, o in enumerate(model.outputs)
+            if not (o.name in coords and o.kind == 'displacement')]
+
+
+def output_summary(result, model, settle_time):
+    """``{name: {label, unit, kind, rms, peak}}`` of the model's declared outputs (the
+    ``outputs`` of its file; none for the default, each coordinate's displacement): the RMS
+    about the mean over the settled part (as the coordinates'), the largest magnitude of the
+    run, in the output's unit; ``label`` what a person reads (the model file's ``label``).
+    """
+    t = np.asarray(result.t)
+    settled = t >= (settle_time if settle_time is not None else t[0]) - 1e-12
+    out = {}
+    for i, o in _declared(model):
+        y = np.asarray(result.y[:, i], float)
+        tail = y[settled] if settled.any() else y
+        out[o.name] = {'label': o.label, 'unit': o.unit, 'kind': o.kind,
+                       'rms': float(np.std(tail)) if tail.size else None,
+                       'peak': float(np.max(np.abs(y))) if y.size else None}
+    return out
+
+
+def _output_series(result, model):
+    """The plot's panels for a model that declares outputs: each output by its label."""
+    return [(o.label, o.unit, result.y[:, i]) for i, o in _declared(model)]
 
 
 def _commands(result, model, ctrl, settle_time):

@@ -14,7 +14,16 @@ __all__ = ['finite_float', 'positive_float', 'nonnegative_float', 'nonnegative_i
            'amplitude_frequency', 'gust_spec', 'cpu_list', 'existing_file',
            'macroelement_label', 'domain_id', 'airspeed', 'time_step', 'analysis_delay',
            'delay_list', 'check_speeds', 'check_run_size', 'scheduled_change',
-           'scheduled_ramp']
+           'scheduled_ramp', 'node_name']
+
+
+def node_name(text):
+    """A ROS node name: a letter or ``_``, then letters, digits and ``_`` (no namespace)."""
+    import re
+    if not re.fullmatch(r'[A-Za-z_][A-Za-z0-9_]{0,254}', text):
+        raise argparse.ArgumentTypeError(f'{text!r} is no ROS node name (a letter or _, then '
+                                         'letters, digits, _; no namespace)')
+    return text
 
 
 def scheduled_change(text):

@@ -14,7 +14,6 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import schur, solve_discrete_lyapunov
 
 from ..model.discretize import zoh
 
@@ -167,6 +166,7 @@ def _forming_filter(spectrum, T, dt):
     """The forming filter of ``spectrum`` for the time scale ``T = L_w / U`` [s] at ``dt``
     (cached: the cases of a Monte Carlo share it; the arrays are read-only).
     """
+    from scipy.linalg import schur, solve_discrete_lyapunov    # (here: nodes start without it)
     from scipy.signal import tf2ss
     if spectrum == 'dryden':     # (1 + sqrt(3) T s) / (1 + T s)^2
         num, den = [np.sqrt(3) * T, 1.0], [T * T, 2 * T, 1.0]
@@ -240,13 +240,28 @@ class PilotInput:
         if self.shape == 'one_cycle':
             period = 1.0 / self.frequency
             on = (tau >= 0) & (tau < period)
-            return np.where(on, a * np.sin(2 * np.pi * self.frequency * tau), 0.0)
+            return _windowed(on, tau, lambda s: a * np.sin(2 * np.pi * self.frequency * s))
         on = (tau >= 0) & (tau < self.duration)
         if self.shape == 'sine':
-            return np.where(on, a * np.sin(2 * np.pi * self.frequency * tau), 0.0)
+            return _windowed(on, tau, lambda s: a * np.sin(2 * np.pi * self.frequency * s))
         rate = (self.frequency_end - self.frequency) / self.duration
-        phase = 2 * np.pi * (self.frequency * tau + 0.5 * rate * tau * tau)
-        return np.where(on, a * np.sin(phase), 0.0)
+        return _windowed(on, tau, lambda s: a * np.sin(
+            2 * np.pi * (self.frequency * s + 0.5 * rate * s * s)))
+
+
+def _windowed(on, tau, f):
+    """``np.where(on, f(tau), 0.0)``, with the elementwise ``f`` evaluated only where ``on``
+    (a one-cycle flap of 1/3 s in a 10 s run: 3 % of the samples). The same values: each
+    element of an elementwise expression (products, sums, ``np.sin``) does not depend on the
+    others (tested); outside the window +0.0, as ``np.where`` gives.
+    """
+    if tau.ndim == 0:
+        return np.where(on, f(tau), 0.0)
+    out = np.zeros(tau.shape)
+    idx = np.flatnonzero(on)
+    if idx.size:
+        out.flat[idx] = f(tau.ravel()[idx])
+    return out
 
 
 def disturbance_from_dict(spec, speed, dt):

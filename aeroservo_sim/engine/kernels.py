@@ -518,6 +518,18 @@ def _outputs(OT, r, x, u, z, y):
 
 
 @njit(**_JIT)
+def _one_state_outputs(X, R, cols, coef, y0, Y):
+    """``Y[k, i] = coef[R[k], i] * X[k, cols[i]] + 0.0 + y0[R[k], i]``: the outputs that each
+    read one state (``simulate._outputs_by_region``), row by row in one pass, the same
+    operations in the same order as its numpy twin (``simulate._single_state_column``).
+    """
+    for k in range(X.shape[0]):
+        r = R[k]
+        for i in range(cols.shape[0]):
+            Y[k, i] = coef[r, i] * X[k, cols[i]] + 0.0 + y0[r, i]
+
+
+@njit(**_JIT)
 def _step_outputs(GT, HT, cvi, cvv, cvn, bp, nbp, shape, npar, dt, x0, u, event, limits,
                   ncoord, X, R, r0, OT, z, y):
     """One step of :func:`_run_kernel` from x0 in region r0 with inputs u (into X[1], R[1]),

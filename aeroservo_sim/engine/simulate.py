@@ -147,7 +147,7 @@ def result_from_run(model, sub, U, out, switching, speed, dt, U_out):
     Uk = U[:keep]
     Y = _outputs_by_region(sub, X, R, U_out[:keep])
     return SimulationResult(
-        t=t[:keep], x=X, y=Y, u=Uk, v=X @ sub.Cv.T, region=R, states=sub.states,
+        t=t[:keep], x=X, y=Y, u=Uk, v=_parameters_of(sub.Cv, X), region=R, states=sub.states,
         outputs=sub.outputs, inputs=sub.inputs,
         parameters=[p.name for p in model.nonlinear_parameters], regions=model.region_names,
         coordinates=model.coordinate_names, speed=float(speed), dt=float(dt),
@@ -168,16 +168,25 @@ def _outputs_by_region(sub, X, R, W):
     in any order of the sum, and the zero input term adds nothing, for the finite states of a
     run (the divergence test stops a run at a non-finite or ``|x| > 1e12`` state) and finite
     inputs. OpenBLAS sums from +0, so a -0 product comes out +0 (the ``+ 0.0``): the same bits
-    (tested).
+    (tested). With numba those outputs are one compiled pass over the rows
+    (``kernels._one_state_outputs``), else a few array operations per output
+    (:func:`_single_state_column`): the same operations, the same bits (tested).
     """
     Y = np.empty((len(X), len(sub.outputs)))
     counts = np.bincount(R)
     present = np.flatnonzero(counts)
     cols = _single_state_outputs(sub, present)
     if cols is not None and np.isfinite(W).all():
+        from . import kernels
+        if kernels.HAVE_NUMBA and len(X):              # (one pass over the rows, compiled)
+            idx = np.asarray(cols, dtype=np.int64)
+            coef = np.ascontiguousarray(sub.C[:, np.arange(idx.size), idx], dtype=float)
+            kernels._one_state_outputs(np.ascontiguousarray(X), np.asarray(R, np.int64),
+                                       idx, coef, np.ascontiguousarray(sub.y0, float), Y)
+            return Y
         for i, j in enumerate(cols):
-            Y[:, i] = _per_row(sub.C[:, i, j], present, R) * X[:, j] + 0.0 \
-                + _per_row(sub.y0[:, i], present, R)
+            _single_state_column(_per_row(sub.C[:, i, j], present, R), X[:, j],
+                                 _per_row(sub.y0[:, i], present, R), Y[:, i])
         return Y
     for r in present:
         if counts[r] == len(R):
@@ -190,12 +199,51 @@ def _outputs_by_region(sub, X, R, W):
     return Y
 
 
+def _parameters_of(Cv, X):
+    """The nonlinear parameters ``X @ Cv.T`` of a run's states ``X`` (from
+    :func:`~aeroservo_sim.engine.kernels.run`: every row after the first passed the divergence
+    test, so is finite).
+
+    A parameter that reads one state (``Cv`` has one nonzero in its row: the flap angle of a
+    freeplay) is ``c x_j`` without the product, the same bits as :func:`_outputs_by_region`'s
+    single-state outputs give (the other terms are exact zeros; ``+ 0.0`` turns a -0 into the
+    +0 that BLAS gives), when the first state is finite too; otherwise the product.
+    """
+    Cv = np.asarray(Cv, float)
+    nz = Cv != 0
+    if len(X) == 0 or np.any(nz.sum(axis=1) > 1) or not np.isfinite(X[0]).all():
+        return X @ Cv.T
+    V = np.empty((len(X), Cv.shape[0]))
+    for i, row in enumerate(nz):
+        if not row.any():
+            V[:, i] = 0.0
+            continue
+        j = int(np.argmax(row))
+        np.multiply(Cv[i, j], X[:, j], out=V[:, i])
+        np.add(V[:, i], 0.0, out=V[:, i])
+    return V
+
+
+def _single_state_column(c, x, y0, out):
+    """``out[:] = c * x + 0.0 + y0`` (``c``, ``y0``: one number or one per row), the same bits
+    in fewer passes: ``1.0 * x`` is ``x`` (a product by one is exact, -0 included), and a zero
+    ``y0`` of either sign adds nothing to a sum that is never -0 (the ``+ 0.0`` made it +0).
+    """
+    if np.ndim(c) == 0 and c == 1.0:
+        np.add(x, 0.0, out=out)
+    else:
+        np.multiply(c, x, out=out)
+        np.add(out, 0.0, out=out)
+    if not (np.ndim(y0) == 0 and y0 == 0.0):
+        np.add(out, y0, out=out)
+
+
 def _per_row(values, regions, R):
     """``values[R]``: a region's value on every row, one number if ``regions`` share it (a
     zero of either sign: added to a sum that is never -0, the same).
     """
     first = values[regions[0]]
-    return first if np.all(values[regions] == first) else values[R]
+    return first if np.all(values[regions] == first) else np.take(values, R)
 
 
 def _single_state_outputs(sub, regions):

@@ -19,7 +19,6 @@ For ``scheme: interpolate`` models the matrices are interpolated (multi-)linearl
 grid nodes at ``v[k]`` every step (clipped to the node range); ``switching`` does not apply.
 """
 import numpy as np
-from scipy.optimize import brentq
 
 from ..model.regions import RegionGrid
 
@@ -200,4 +199,5 @@ def _root(f, a, b):
         return b
     if fa * fb > 0:
         return None
+    from scipy.optimize import brentq      # (here: scipy.optimize costs a node ~0.35 s to import)
     return brentq(f, a, b, xtol=1e-18, rtol=4 * np.finfo(float).eps, maxiter=200)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 from .. import defaults
 from ..inputs.errors import InputError
+from ..runtime import startup
 from ..runtime.domains import reserve_domain
 from ..runtime.parameters import NODE_PARAMETERS
 from ..runtime.runs import RunFilter, new_run_id
@@ -124,6 +125,7 @@ class NodeProcesses:
             self.procs[name] = subprocess.Popen(
                 self.command(name), env=self.env, stdout=out, stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL, start_new_session=True)
+            startup.mark('launcher', f'spawned {name} {self.procs[name].pid}')
         return self
 
     def first_error(self, name):
@@ -204,6 +206,11 @@ class NodeProcesses:
 class StatusWatcher:
     """Follows ``plant_status`` and ``recorder_status`` (JSON) from an in-process node, and
     releases the paused plant through its ``pause`` service.
+
+    ``info`` is the run's latched ``plant_info`` (the plant is configured: model, database
+    and services are up; it arrives however late the watcher matches, where the volatile
+    status comes every ``status_period``); ``changed`` is set by every message of the run
+    (:meth:`wait_for_message`), so that the launcher waits on messages, not on a poll.
     """
 
     def __init__(self, namespace='', domain_id=None, run_id=''):
@@ -216,11 +223,15 @@ class StatusWatcher:
         self.runs = RunFilter(run_id)        # statuses of another run are counted, not used
         self.latest = None
         self.recorder = None
+        self.info = None
         self.received = threading.Event()
+        self.changed = threading.Event()
         ns = namespace_of(namespace)
         node.create_subscription(String, f'{ns}/plant_status', self._on_status, qos.STATUS)
         node.create_subscription(String, f'{ns}/recorder_status', self._on_recorder,
                                  qos.METADATA)
+        node.create_subscription(String, f'{ns}/plant_info', self._on_info,
+                                 qos.METADATA_READER)
         self._SetBool = SetBool
         self._pause = node.create_client(SetBool, f'{ns}/plant_node/pause')
 
@@ -231,6 +242,18 @@ class StatusWatcher:
             return
         if isinstance(recorder, dict) and recorder.get('run_id') in (self.runs.run_id, None):
             self.recorder = recorder
+            self.changed.set()
+
+    def _on_info(self, msg):
+        try:
+            info = json.loads(msg.data)
+        except ValueError:
+            return
+        # only this run's plant (the run id is always given by run_graph; the status filter
+        # counts the foreign ones)
+        if isinstance(info, dict) and self.runs.run_id and info.get('run_id') == self.runs.run_id:
+            self.info = info
+            self.changed.set()
 
     def _on_status(self, msg):
         try:
@@ -242,62 +265,103 @@ class StatusWatcher:
             return
         self.latest = status
         self.received.set()
+        self.changed.set()
 
-    def resume(self, timeout=30.0, resend=2.0):
+    @property
+    def plant_up(self):
+        """The run's plant is configured: its latched description or a status of its run
+        arrived (whichever first: a latched sample reaches a reader that matched after it was
+        written only at the writer's next heartbeat, Fast DDS: up to 3 s, measured 1.6-2 s;
+        the status comes every ``status_period``). Not the pause service: on a domain and
+        namespace shared with another graph the service seen may be the other plant's (a run
+        then released the other graph's plant and never its own).
+        """
+        return self.info is not None or self.latest is not None
+
+    def wait_for_message(self, timeout):
+        """Block until the next message of the run (or ``timeout`` s); clear the event."""
+        self.changed.wait(timeout)
+        self.changed.clear()
+
+    def resume(self, timeout=30.0, resend=0.5):
         """Unpause the plant (started paused so that nothing is missed); True on success.
 
         The request goes again every ``resend`` s without an answer (unpausing is
         idempotent): a service is "available" as soon as the client sees it, possibly before
         the plant has matched the client's response reader, and that first answer is lost.
+        No request goes again once a status says the plant runs: a resend must not undo a
+        pause that the run's schedule made in the meantime.
         """
         from ..nodes.background import call_service
+
+        def running():
+            status = self.latest or {}
+            return status.get('state') not in (None, 'paused') or status.get('steps', 0) > 0
         response = call_service(self._pause, self._SetBool.Request(data=False), timeout,
-                                resend)
-        return response is not None and response.success
+                                resend, done=running)
+        return response is True or (response is not None and response.success)
 
     def close(self):
         self._bg.close()
 
 
 def wait_for_run(graph, watcher, duration, progress=None, connect_timeout=60.0,
-                 disturbances=0):
-    """Wait for the plant's first status, unpause it, then block until it finishes,
-    diverges, stops or exits, or another node dies; return the last status and the reason
-    (which names the node and its first error line when one exits before its time).
+                 disturbances=0, first_status=False):
+    """Wait until the plant is up (its latched ``plant_info``, or a status), unpause it, then
+    block until it finishes, diverges, stops or exits, or another node dies; return the last
+    status and the reason (which names the node and its first error line when one exits
+    before its time). Each wait wakes on the watcher's messages (and every 50 ms to see
+    whether a node died), not on a fixed poll.
+
+    ``first_status``: wait for the plant's first status instead (``status_period`` after it
+    is up). A lockstep plant waits for its controller by itself; a realtime one steps
+    whether or not a controller is connected, and this wait leaves the controller that
+    long to connect before the first steps, as before the start was made faster.
     """
     t0 = time.monotonic()
 
     def dead():
         return next((n for n in graph.nodes if not graph.alive(n)), None)
-    while watcher.latest is None:
-        if dead():
-            return None, f'{graph.describe_exit(dead())} before the run started'
-        if time.monotonic() - t0 > connect_timeout:
-            return None, f'no status from plant_node within {connect_timeout:.0f} s'
-        time.sleep(0.05)
-    while 'recorder_node' in graph.procs and (watcher.recorder or {}).get('state') != 'recording':
-        if dead():
-            return watcher.latest, f'{graph.describe_exit(dead())} before the run started'
-        if time.monotonic() - t0 > connect_timeout:
-            return watcher.latest, 'recorder_node not ready'
-        time.sleep(0.05)
-    while (watcher.latest or {}).get('disturbances', 0) < disturbances:
-        if dead():           # the disturbance schedule, before the first step (determinism)
-            return watcher.latest, f'{graph.describe_exit(dead())} before the run started'
-        if time.monotonic() - t0 > connect_timeout:
-            return watcher.latest, 'the plant did not get the disturbance schedule'
-        time.sleep(0.05)
+
+    def until(ready, why, poll=0.05):
+        """None once ``ready()``, else why not: a node died, or ``why`` (timed out)."""
+        while True:
+            watcher.changed.clear()          # (before the test: a message now wakes the wait)
+            if ready():
+                return None
+            if dead():
+                return f'{graph.describe_exit(dead())} before the run started'
+            if time.monotonic() - t0 > connect_timeout:
+                return why
+            watcher.changed.wait(poll)
+    failed = until(lambda: watcher.latest is not None if first_status else watcher.plant_up,
+                   f'no status from plant_node within {connect_timeout:.0f} s')
+    if failed:
+        return watcher.latest, failed
+    startup.mark('launcher', 'first status')
+    if 'recorder_node' in graph.procs:
+        failed = until(lambda: (watcher.recorder or {}).get('state') == 'recording',
+                       'recorder_node not ready')
+    if disturbances and not failed:     # the disturbance schedule, before the first step
+        failed = until(lambda: (watcher.latest or {}).get('disturbances', 0) >= disturbances,
+                       'the plant did not get the disturbance schedule')
+    if failed:
+        return watcher.latest, failed
+    startup.mark('launcher', 'resume')
     if not watcher.resume():
         if dead():
             return watcher.latest, f'{graph.describe_exit(dead())} before the run started'
         return watcher.latest, 'could not start the plant (pause service)'
+    startup.mark('launcher', 'resumed')
     graph.started = True
     last_print = 0.0
     while True:
         status = watcher.latest
         if status is not None and status['state'] in END_STATES:
+            startup.mark('launcher', f'end status {status["state"]}')
             if status['state'] == 'finished':      # it exits by itself: let it
                 graph.wait('plant_node', 5.0)
+            startup.mark('launcher', 'plant exited')
             return status, status['state']
         gone = dead()
         if gone:
@@ -309,7 +373,7 @@ def wait_for_run(graph, watcher, duration, progress=None, connect_timeout=60.0,
         if progress and status is not None and time.monotonic() - last_print > 0.5:
             progress(status)
             last_print = time.monotonic()
-        time.sleep(0.05)
+        watcher.wait_for_message(0.05)
 
 
 def check_params_file(path):
@@ -375,6 +439,7 @@ class RunRequest:
     storage: str = 'mcap'
     cpus: str = None
     lockstep_reliability: str = None
+    wait_for_readers: list = None      # nodes a lockstep plant waits for, beside its recorder
     log_dir: str = None
     namespace: str = ''
     domain: int = None
@@ -394,6 +459,10 @@ class RunRequest:
             plant['model'] = os.path.abspath(self.model)
         if self.controller:
             ctrl['controller'] = self.controller
+            from ..engine.controllers import describe_controller
+            limit = describe_controller(self.controller)['command_limit']
+            if limit:        # the time at the limit in the plant's final command statistics
+                plant['command_limit'] = float(limit)
         if self.initial:
             plant['initial'] = list(self.initial)
         if self.gust:
@@ -411,6 +480,8 @@ class RunRequest:
             plant['cpus'] = ctrl['cpus'] = self.cpus
         if self.lockstep_reliability:
             plant['lockstep_reliability'] = self.lockstep_reliability
+        if self.wait_for_readers:
+            plant['wait_for_readers'] = ['recorder_node', *self.wait_for_readers]
         if self.mode != 'realtime':
             # the controller keeps its own time (k dt) and needs no /clock subscription on the
             # critical path of the loop; the disturbance node follows the plant's /clock
@@ -462,6 +533,7 @@ class RunOutcome:
     foreign_status: int = 0
     commands: dict = None
     kept_out: dict = None
+    recording: dict = None             # the steps the bag holds and missed (BagData.recording)
 
     @property
     def succeeded(self):
@@ -489,7 +561,7 @@ class RunOutcome:
                 'record': self.record, 'succeeded': self.succeeded, 'logs': self.log_dir,
                 'recovered': self.recovered, 'domain': self.domain, 'run_id': self.run_id,
                 'foreign_status': self.foreign_status, 'commands': self.commands,
-                'kept_out': self.kept_out}
+                'kept_out': self.kept_out, 'recording': self.recording}
 
 
 def _kept_out(status, bag):
@@ -507,6 +579,29 @@ def _kept_out(status, bag):
             recorder = {}
         out['recorder_node'] = recorder.get('kept_out') or {}
     return out
+
+
+def _recording(bag):
+    """The account of the steps a run's bag holds and missed per topic
+    (:meth:`aeroservo_sim.bags.reader.BagData.recording`), or None without a readable bag.
+    """
+    if bag is None:
+        return None
+    from ..bags.reader import BagData, read_bag
+    import yaml
+    try:           # the recorder's account, from the metadata alone (no second read of the bag)
+        with open(os.path.join(bag, 'metadata.yaml')) as f:
+            custom = yaml.safe_load(f)['rosbag2_bagfile_information']['custom_data'] or {}
+        steps = BagData(bag, '', {}, None, {}, {str(k): str(v) for k, v in custom.items()},
+                        {}).recording()
+        if steps['source'] == 'recorder':
+            return steps
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        pass
+    try:
+        return read_bag(bag).recording()
+    except InputError:
+        return None
 
 
 def _recorded_commands(bag):
@@ -547,6 +642,7 @@ def run_graph(request, progress=None):
         For a bad params file, controller file, model file or an existing bag folder (before
         any node starts).
     """
+    startup.mark('launcher', 'run_graph')
     if request.params:
         check_params_file(request.params)
     if request.controller and request.controller.endswith(('.yaml', '.yml')) \
@@ -569,17 +665,27 @@ def run_graph(request, progress=None):
         env = dict(env or {}, ROS_DOMAIN_ID=str(domain))
         graph = NodeProcesses(overrides, request.params, request.nodes(),
                               log_dir=request.log_dir, env=env, namespace=request.namespace)
-        watcher = StatusWatcher(request.namespace, domain, request.run_id)
+        startup.mark('launcher', 'domain reserved')
+        # the nodes first: their start-up (imports, the plant's database and compiled step)
+        # is the longest part of a run's start, and the watcher's own start overlaps it (what
+        # it needs is latched, or periodic: plant_info, recorder_status, plant_status)
         graph.start()
+        watcher = None
         try:
+            watcher = StatusWatcher(request.namespace, domain, request.run_id)
+            startup.mark('launcher', 'watcher made')
             status, why = wait_for_run(graph, watcher, request.duration, progress,
-                                       disturbances=request.disturbances())
+                                       disturbances=request.disturbances(),
+                                       first_status=request.mode == 'realtime')
         except KeyboardInterrupt as exc:
-            status, why = watcher.latest, str(exc) or 'interrupted'
+            status, why = getattr(watcher, 'latest', None), str(exc) or 'interrupted'
         finally:
             codes = graph.stop(first='plant_node')
-            watcher.close()
-    foreign = watcher.runs.foreign
+            startup.mark('launcher', 'nodes stopped')
+            if watcher is not None:
+                watcher.close()
+            startup.mark('launcher', 'watcher closed')
+    foreign = watcher.runs.foreign if watcher is not None else 0
     for name, code in codes.items():           # a node that did not stop cleanly says so
         if code not in (0, None) and why in ('finished', 'diverged'):
             why = graph.describe_exit(name)
@@ -600,9 +706,11 @@ def run_graph(request, progress=None):
         if os.path.isfile(os.path.join(request.record, 'metadata.yaml')):
             bag = os.path.abspath(request.record)       # only a bag that was written
     outcome = RunOutcome(why, status, codes, bag, graph.log_dir, recovered, domain,
-                         request.run_id, foreign, _recorded_commands(bag),
-                         _kept_out(status, bag))
+                         request.run_id, foreign,
+                         _recorded_commands(bag) or (status or {}).get('commands'),
+                         _kept_out(status, bag), _recording(bag))
     graph.cleanup(keep=not outcome.succeeded)
     if graph.own_logs and outcome.succeeded:
         outcome.log_dir = None
+    startup.mark('launcher', 'outcome')
     return outcome

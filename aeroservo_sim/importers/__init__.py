@@ -12,12 +12,16 @@ free_format
     ZAERO's free-format modal file (``ASSIGN FEM=...,FORM=FREE``): grids, frequencies,
     generalized masses and mode shapes.
 zaero
-    The cards of a ZAERO NLFLTR deck (CAERO7, SPLINE2/3, MKAEROZ, FIXMDEN, DGUST, NLFLTR,
-    MLDTRIM, DMI/DMIL, ...), in the deck's units.
+    The cards of a ZAERO deck (CAERO7, SPLINE1/2/3, ATTACH, PANLST1/2/3, MKAEROZ, FIXMDEN,
+    DGUST, NLFLTR, MLDTRIM, DMI/DMIL, ...), in the deck's units.
 build
     The assembly: structure, doublet-lattice GAFs, sub-systems, nonlinear parameters, trim,
     gust and outputs, converted to SI in one place (:class:`build.Units`), written as a
     model YAML with its arrays in one ``.npz``.
+sol145
+    Nastran SOL 145 decks solved here: executive and case control, the stick or beam
+    structure (assembled and its modes solved by :mod:`aeroservo_sim.structure`), the
+    doublet-lattice Q_hh, the PK flutter cases, the FLUTTER SUMMARY, a model file.
 command
     The ``aeroservo-sim import-zaero`` verb.
 
@@ -25,4 +29,4 @@ Why not pyNastran: it reads OP4 and (most) ZAERO cards, but pins numpy < 2, whic
 the project (numba, ROS 2 wheels) cannot use; the subset needed here is small, so it is read
 by these modules and tested on the vendored deck.
 """
-__all__ = ['bulk', 'nastran', 'free_format', 'zaero', 'build', 'command']
+__all__ = ['bulk', 'nastran', 'free_format', 'zaero', 'build', 'sol145', 'command']

@@ -1,4 +1,9 @@
-"""Assemble a project model (YAML + .npz) from a ZAERO NLFLTR deck and its Nastran files.
+"""Assemble a project model (YAML + .npz) from a ZAERO deck and its Nastran files.
+
+Any ZAERO deck of the cards :mod:`.zaero` reads: an NLFLTR deck gives the regions of its table
+(any switches along one or two parameters), a deck without NLFLTR (a linear flutter deck such
+as ZAERO's HA145E) one region ``linear``; modes at any generalized mass. See
+``docs/user/zaero_import.md``.
 
 The pipeline, for the strut-braced wing of Chen & Sulaeman (2003), sec. VI (the deck
 ``strutwing.inp`` with ``buckled.f06``, ``nominal.kgg``, ``wbuckled.kgg``, ``buckled.mgh``):
@@ -8,8 +13,8 @@ The pipeline, for the strut-braced wing of Chen & Sulaeman (2003), sec. VI (the 
    named by ``ASSIGN MATRIX``; the generalized stiffness of each sub-system is Phi^T K Phi
    (the ``NLSYSM`` cards: BASE = the modes' own, a matrix name = that K projected);
 2. aerodynamics: boxes of the CAERO7 macroelements, the doublet-lattice AIC at the MKAEROZ
-   Mach number and reduced frequencies (plus k = 0), the splines (SPLINE2 beam, SPLINE3
-   rigid), Q_hh(ik) and the gust column Q_hG(ik);
+   Mach number and reduced frequencies (plus k = 0), the splines (SPLINE1 surface, SPLINE2
+   beam, SPLINE3 and ATTACH rigid), Q_hh(ik) and the gust column Q_hG(ik);
 3. the nonlinear parameters of ``NLFLTR`` (forces K_nominal Phi xi at the named grids,
    seed eq. 10) and its table of sub-systems, the outputs of ``MLDPRNT``, the trim cases of
    ``MLDTRIM`` / ``DMI``, the gust of ``DGUST``, the flight condition of ``FIXMDEN``;
@@ -17,7 +22,8 @@ The pipeline, for the strut-braced wing of Chen & Sulaeman (2003), sec. VI (the 
    file whose matrices live in one ``.npz`` next to it.
 
 Generalized coordinates are the deck's (its trim vectors apply as they are); with SI units
-the generalized mass is ``(slug ft^2 -> kg m^2) I = 1.3558 I``.
+the generalized mass is ``(slug ft^2 -> kg m^2) I = 1.3558 I`` for the SBW's unit modal mass,
+``diag(GM) (slinch in^2 -> kg m^2)`` for HA145E's.
 """
 import json
 import os
@@ -29,13 +35,15 @@ import numpy as np
 from .bulk import BulkError
 from .free_format import read_free_modes
 from .nastran import read_f06, read_op4
-from .zaero import read_deck, resolve
+from .zaero import NOT_SUPPORTED, read_deck, resolve
 
 __all__ = ['Units', 'ImportResult', 'import_zaero', 'structural_grids']
 
 FT = 0.3048              # m
 SLUG = 14.593902937      # kg
 LBF = 4.4482216152605    # N
+SLINCH = LBF / 0.0254    # kg: lbf s^2 / in (ZAERO's SLIN)
+LBM = 0.45359237         # kg
 
 
 @dataclass(frozen=True)
@@ -55,8 +63,9 @@ class Units:
 
     @property
     def Mass(self):
-        # ZAERO: 'SLUG' with FT, 'LBF' with IN (snail), 'KG' with M; N/M means newtons and m
-        return {'SLUG': SLUG, 'KG': 1.0, 'N': 1.0}[self.mass]
+        # ZAERO: 'SLUG' with FT, 'SLIN' (slinch, lbf s^2/in) with IN, 'KG' with M; N/M means
+        # newtons and m
+        return {'SLUG': SLUG, 'SLIN': SLINCH, 'LBM': LBM, 'KG': 1.0, 'N': 1.0}[self.mass]
 
     @property
     def F(self):
@@ -91,8 +100,9 @@ class Units:
         length = card.text(5) or 'FT'
         if mass == 'N':
             mass = 'KG'
-        if length not in ('FT', 'IN', 'M') or mass not in ('SLUG', 'KG'):
-            raise BulkError(f'units {mass}/{length} are not supported (SLUG/FT, N/M)',
+        if length not in ('FT', 'IN', 'M') or mass not in ('SLUG', 'SLIN', 'LBM', 'KG'):
+            raise BulkError(f'units {mass}/{length} are not supported (SLUG, SLIN, LBM or '
+                            'N; FT, IN or M)',
                             card.source, card.where(4))
         return cls(mass, length)
 
@@ -105,6 +115,9 @@ class ImportResult:
     arrays: dict
     report: dict
     timings: dict = field(default_factory=dict)
+    #: what the import's picture draws (:func:`.pictures.geometry_of_zaero`): grids, the
+    #: f06's element cards, boxes, the splines (points -> g-set operator), modes, units
+    geometry: dict = None
 
 
 def structural_grids(f06, systems):
@@ -116,7 +129,7 @@ def structural_grids(f06, systems):
         c = cards.get(gid)
         if c is None:
             raise BulkError(f'grid {gid} of the eigenvectors has no GRID card in the echo',
-                            c.source if c else 'f06', 'GRID')
+                            getattr(f06, 'source', 'the modal file'), 'GRID')
         cp, cd = c.integer(2, 0), c.integer(6, 0)
         for cid, fld in ((cp, 2), (cd, 6)):
             if cid not in systems:
@@ -295,21 +308,33 @@ class _Sources:
 
     @property
     def phi(self):
-        """The modes (g-set DOF x modes, unit modal mass)."""
+        """The modes (g-set DOF x modes, as the modal file gives them)."""
         return self.f06.shapes
+
+    @property
+    def gm(self):
+        """The generalized masses of the modes (deck units; 1 for unit modal mass)."""
+        return self.f06.generalized_mass
 
 
 @dataclass
 class _Structure:
-    """The sub-systems and the nonlinear parameters, in the deck's units (stage 2)."""
+    """The sub-systems and the nonlinear parameters, in the deck's units (stage 2).
+
+    A deck without NLFLTR has one sub-system (``None``: the modes' own stiffness), no
+    parameters and one cell ``()``.
+    """
 
     nlsysm: dict            # NLSYSM id -> stiffness name (BASE or an MNAME)
     stiff: dict             # NLSYSM id -> generalized stiffness Phi^T K Phi
-    table: object           # the NLFLTR table of sub-systems
-    KPhi: np.ndarray        # force recovery K_nominal Phi (g-set DOF x modes)
-    params: list            # (name, row of K Phi) per nonlinear parameter
-    switches: tuple         # the switching breakpoint along each parameter (deck units)
+    table: object           # the NLFLTR table of sub-systems (None: a linear deck)
+    KPhi: np.ndarray        # force recovery K_nominal Phi (g-set DOF x modes), or None
+    params: list            # (name, row, unit kind 'force'|'length'|'angle') per parameter
+    switches: tuple         # the switching breakpoints along each parameter (deck units)
     cell_system: dict       # grid cell -> NLSYSM id
+    nominal_cell: tuple = (0, 0)    # the cell where every parameter is zero
+    names: dict = None      # cell -> region name
+    labels: list = None     # parameter labels (model file names)
 
 
 @dataclass
@@ -390,13 +415,26 @@ def import_zaero(deck_path, progress=None, bending_only=(), gap_fill=True, rfa=N
     model = _model(deck_path, src, st, aero, sections)
     report = _report(deck_path, src, st, aero, sections, bending_only)
     timings['total_s'] = time.perf_counter() - t0
-    return ImportResult(model, arrays, report, timings)
+    geometry = {'title': _picture_title(deck_path, src, aero), 'grids': src.grids,
+                'cards': src.f06.cards, 'boxes': aero.boxes, 'units': src.units,
+                'spline': _spline_function(src, deck_path, aero.boxes, bending_only),
+                'phi': src.phi, 'modes': src.f06.modes,
+                'frequencies_hz': src.f06.frequencies_hz}
+    return ImportResult(model, arrays, report, timings, geometry)
+
+
+def _picture_title(deck_path, src, aero):
+    splines = ', '.join(sorted({f'{s.kind} spline on {"/".join(s.labels)}'
+                                for s in src.deck.splines}))
+    return (f'{os.path.basename(deck_path)} (ZAERO) with {src.fem_file}: '
+            f'{len(src.grids.ids)} grids, {aero.boxes.n} boxes (half model); {splines}')
 
 
 def _read_sources(deck_path):
     """Stage 1: the deck, its modal data (``ASSIGN FEM``: an MSC f06, or ZAERO's free format
     with ``FORM=FREE``, :mod:`.free_format`), units (``AEROZ``) and the g-set matrices of
-    ``ASSIGN MATRIX``, checked against each other (unit modal mass, g-set size).
+    ``ASSIGN MATRIX``, checked against each other (g-set size). The modes are those of the
+    modal file with eigenvectors, at any generalized mass.
     """
     probe = read_deck(deck_path)
     fem = probe.assigned('FEM')
@@ -408,12 +446,19 @@ def _read_sources(deck_path):
     if form not in ('MSC', 'NASTRAN', 'FREE'):
         raise BulkError(f'ASSIGN FEM FORM={fem_opts.get("FORM")} is not supported (MSC f06 or '
                         'FREE)', deck_path, 'ASSIGN FEM')
+    if probe.unsupported_splines:          # the first card the model would silently lose
+        c = probe.unsupported_splines[0]
+        raise BulkError(f'{c.name} is not supported by this importer '
+                        f'({NOT_SUPPORTED[c.name]})', c.source, c.where(1))
+    _mkaeroz(probe)                       # a supersonic deck stops before its modal file
+    probe.first('FIXMDEN')                # the flight condition (a trim-only deck has none)
+    for key in ('FEM', 'MATRIX'):         # every file the deck assigns, before reading any
+        for fname, _opts in probe.assigned(key)[:1 if key == 'FEM' else None]:
+            if not os.path.exists(resolve(probe, fname)):   # (devices: the bounded reader)
+                raise BulkError(f'{fname!r} does not exist (relative to the deck\'s folder)',
+                                deck_path, f'ASSIGN {key}={fname}')
     f06 = (read_free_modes if form == 'FREE' else read_f06)(resolve(probe, fem_file))
     deck = read_deck(deck_path, [c for c in f06.cards if c.name == 'CORD2R'])
-    if deck.unsupported_splines:
-        c = deck.unsupported_splines[0]
-        raise BulkError(f'{c.name} is not supported by this importer (SPLINE2, SPLINE3)',
-                        c.source, c.where(1))
     units = Units.from_aeroz(deck.first('AEROZ'))
     matrices = {}
     for fname, opts in deck.assigned('MATRIX'):
@@ -423,36 +468,58 @@ def _read_sources(deck_path):
         matrices[mname.upper()] = (resolve(deck, fname), read_op4(resolve(deck, fname))[0])
     grids = structural_grids(f06, deck.systems)
     ndof = grids.n_dof
-    if not np.allclose(f06.generalized_mass, 1.0, rtol=1e-5):
-        raise BulkError('the modes must have unit modal mass (generalized mass 1)',
-                        fem_file, 'REAL EIGENVALUES')
     for mname, (path, mat) in matrices.items():
-        if mat.shape[0] != ndof:
+        # a g-set matrix (stiffness, M_gg Phi) must fit the structure; other matrices (a
+        # control law's ABCD of an ASE deck) are not used here
+        if mat.shape[0] != ndof and mname in _gset_names(deck):
             raise BulkError(f'has {mat.shape[0]} rows but the structure has {ndof} '
                             f'g-set DOF ({len(grids.ids)} grids x 6)', path, mname)
+    matrices = {n: v for n, v in matrices.items() if v[1].shape[0] == ndof}
     return _Sources(deck, f06, fem_file, units, matrices, grids)
+
+
+def _gset_names(deck):
+    """The ASSIGN MATRIX names the import uses as g-set matrices: NLSYSM stiffnesses, the
+    force-recovery matrix of ALTER (default NOMKGG), and M_gg Phi (SMGH).
+    """
+    alter = deck.first('ALTER', required=False)
+    names = {(c.text(16) or 'BASE') for c in deck.all('NLSYSM')} | {'SMGH'}
+    names.add(alter.text(6) if alter is not None else 'NOMKGG')
+    return names
 
 
 def _structure(src, deck_path):
     """Stage 2: the generalized stiffness of each sub-system (``NLSYSM``: BASE = the modes'
     own, a matrix name = Phi^T K Phi), the nonlinear parameters of ``NLFLTR`` (forces
-    K_nominal Phi xi at the named grids, seed eq. 10) and its table of sub-systems.
+    K_nominal Phi xi at the named grids, seed eq. 10, or grid displacements Phi xi, each a
+    sum of terms) and its table of sub-systems. A deck without NLFLTR is one linear system.
     """
     deck, matrices, ndof, phi = src.deck, src.matrices, src.grids.n_dof, src.phi
+    lam, gm = src.f06.eigenvalues, src.gm
+    base = np.diag(lam * gm)                    # Phi^T K Phi of the modes, any modal mass
     nlsysm = {}
     for c in deck.all('NLSYSM'):
         sid = c.integer(1, required=True)
         kname = (c.text(16) or 'BASE')
         nlsysm[sid] = kname
+    # the force-recovery stiffness: ALTER ... SKGH = NOMKGG * SPHI
+    alter = deck.first('ALTER', required=False)
+    krec_name = alter.text(6) if alter is not None else 'NOMKGG'
+    KPhi = matrices[krec_name][1] @ phi if krec_name in matrices else None
     tables = deck.nonlinear_tables()
     if not tables:
-        raise BulkError('no NLFLTR card', deck_path, 'NLFLTR')
+        return _Structure({None: 'BASE'}, {None: base}, None, KPhi, [], (), {(): None}, (),
+                          {(): 'linear'}, [])
     table = tables[0]
-    lam = src.f06.eigenvalues
+    used = {int(x) for x in np.unique(table.systems)}
     stiff = {}
+    for sid in sorted(used):
+        if sid not in nlsysm:
+            raise BulkError(f'the NLFLTR table names NLSYSM {sid}, which the deck does not '
+                            'have', deck_path, f'NLFLTR {table.setid}')
     for sid, kname in nlsysm.items():
         if kname == 'BASE':
-            stiff[sid] = np.diag(lam)
+            stiff[sid] = base
         else:
             if kname not in matrices:
                 raise BulkError(f'NLSYSM {sid} names stiffness {kname!r}, which no ASSIGN '
@@ -462,40 +529,135 @@ def _structure(src, deck_path):
                 raise BulkError(f'has shape {Kgg.shape} but should be ({ndof}, {ndof})', path,
                                 kname)
             stiff[sid] = _clean_rigid(phi.T @ Kgg @ phi, lam)
-    # the force-recovery stiffness: ALTER ... SKGH = NOMKGG * SPHI
-    alter = deck.first('ALTER', required=False)
-    krec_name = alter.text(6) if alter is not None else 'NOMKGG'
-    if krec_name not in matrices:
-        raise BulkError(f'the force recovery matrix {krec_name!r} is not assigned', deck_path,
-                        'ALTER')
-    KPhi = matrices[krec_name][1] @ phi                  # (ndof, n_modes), deck units
     params = []
-    for kind, gid, scale in table.parameters:
-        if not kind.startswith('FORCE') or kind[5:] not in _COMPONENT:
-            raise BulkError(f'nonlinear parameter {kind} is not supported (FORCET1..R3)',
-                            deck_path, 'NLFLTR')
-        row = KPhi[_dof(src.grids, gid, _COMPONENT[kind[5:]])] * scale
-        params.append((f'{kind.lower()}_{gid}', row))
-    switches, cell_system = _switches(table, deck_path)
-    return _Structure(nlsysm, stiff, table, KPhi, params, switches, cell_system)
+    for terms in table.parameters:
+        row, kinds, parts = np.zeros(phi.shape[1]), set(), []
+        for kind, gid, scale in terms:
+            comp = _COMPONENT.get(kind[-2:])
+            if comp is None or kind[:-2] not in ('FORCE', 'GRIDX'):
+                raise BulkError(f'nonlinear parameter {kind} is not supported (FORCEc, GRIDXc '
+                                'with c = T1..R3)', deck_path, f'NLFLTR {table.setid}')
+            if gid not in src.grids.ids:
+                raise BulkError(f'nonlinear parameter {kind} names grid {gid}, which the '
+                                'modes do not have', deck_path, f'NLFLTR {table.setid}')
+            dof = _dof(src.grids, gid, comp)
+            if kind.startswith('FORCE'):
+                if KPhi is None:
+                    raise BulkError(f'nonlinear parameter {kind} needs the force-recovery '
+                                    f'stiffness {krec_name!r} (ASSIGN MATRIX)', deck_path,
+                                    f'NLFLTR {table.setid}')
+                row = row + KPhi[dof] * scale
+                kinds.add('force')
+            else:
+                row = row + phi[dof] * scale
+                kinds.add('angle' if comp > 3 else 'length')
+            sign = '' if not parts else ('_plus_' if scale >= 0 else '_minus_')
+            parts.append(f'{sign}{kind.lower()}_{gid}')
+        if len(kinds) != 1:
+            raise BulkError('a nonlinear parameter sums terms of one kind (forces, '
+                            'translations or rotations)', deck_path, f'NLFLTR {table.setid}')
+        params.append((''.join(parts), row, kinds.pop()))
+    switches, cell_system, nominal, params = _switches(table, deck_path, params)
+    names, labels = _region_names(table, cell_system, params)
+    return _Structure(nlsysm, stiff, table, KPhi, params, switches, cell_system, nominal,
+                      names, labels)
 
 
-def _switches(table, deck_path):
-    """The NLFLTR table's switch along each parameter (a repeated value in the LINEAR table
-    is a switch between sub-systems) and the sub-system of each of the four grid cells.
+def _segments(values):
+    """Index ranges of a breakpoint list between its switches (repeated values)."""
+    cuts = [i + 1 for i in range(len(values) - 1) if values[i + 1] == values[i]]
+    bounds = [0] + cuts + [len(values)]
+    return [range(a, b) for a, b in zip(bounds[:-1], bounds[1:])], \
+        [float(values[i]) for i in cuts]
+
+
+def _switches(table, deck_path, params):
+    """The NLFLTR table's switches along each parameter (a repeated value in the LINEAR
+    table is a switch between sub-systems) and the sub-system of each cell between them.
+
+    Any number of switches along each of the one or two parameters; a parameter whose
+    breakpoints never switch (the dummy column of a one-parameter table) is dropped. Between
+    two switches the table must name one NLSYSM (the switched, piecewise-linear system of
+    the seed's method); a LINEAR blend of two sub-systems is refused.
     """
-    sw_rows = [v for v, w in zip(table.row_breakpoints[1:], table.row_breakpoints[:-1])
-               if v == w]
-    sw_cols = [v for v, w in zip(table.column_breakpoints[1:], table.column_breakpoints[:-1])
-               if v == w]
-    if len(sw_rows) != 1 or len(sw_cols) != 1:
-        raise BulkError('the NLFLTR table must switch once along each parameter (one repeated '
-                        'breakpoint per parameter)', deck_path, 'NLFLTR')
-    r_sw = int(np.nonzero(table.row_breakpoints == sw_rows[0])[0][0])
-    c_sw = int(np.nonzero(table.column_breakpoints == sw_cols[0])[0][0])
-    cell_system = {(0, 0): table.systems[0, 0], (0, 1): table.systems[0, c_sw + 1],
-                   (1, 0): table.systems[r_sw + 1, 0], (1, 1): table.systems[r_sw + 1, c_sw + 1]}
-    return (sw_rows[0], sw_cols[0]), cell_system
+    axes = [table.row_breakpoints, table.column_breakpoints][:max(len(params), 1)]
+    if len(params) == 1 and table.systems.shape[1] != 1 and not np.all(
+            table.systems == table.systems[:, :1]):
+        raise BulkError('a table of one parameter has one column of NLSYSM ids', deck_path,
+                        f'NLFLTR {table.setid}')
+    for i, b in enumerate(axes):
+        if np.any(np.diff(b) < 0):
+            raise BulkError(f'the breakpoints of parameter {i + 1} must not decrease, got '
+                            f'{list(b)}', deck_path, f'NLFLTR {table.setid}')
+    segs, sw = zip(*(_segments(list(b)) for b in axes))
+    keep = [i for i in range(len(axes)) if sw[i]]
+    if not keep:
+        raise BulkError('the NLFLTR table never switches (no repeated breakpoint): a LINEAR '
+                        'blend of sub-systems is not supported', deck_path,
+                        f'NLFLTR {table.setid}')
+    cell_system = {}
+    shape = [len(segs[i]) for i in keep]
+    for cell in np.ndindex(*shape):
+        rows = segs[0][cell[keep.index(0)]] if 0 in keep else range(table.systems.shape[0])
+        cols = (segs[1][cell[keep.index(1)]] if 1 in keep else range(table.systems.shape[1])) \
+            if len(axes) > 1 else range(table.systems.shape[1])
+        block = table.systems[np.ix_(list(rows), list(cols))]
+        if np.any(block != block.flat[0]):
+            raise BulkError(f'between two switches the table names NLSYSM '
+                            f'{sorted(set(block.ravel().tolist()))}: a LINEAR blend of '
+                            'sub-systems is not supported (repeat a breakpoint to switch)',
+                            deck_path, f'NLFLTR {table.setid}')
+        cell_system[tuple(int(c) for c in cell)] = int(block.flat[0])
+    # the nominal cell: where every parameter is zero (the structure's own modes)
+    nominal = tuple(int(np.searchsorted(sw[i], 0.0, side='right')) for i in keep)
+    return tuple(tuple(sw[i]) for i in keep), cell_system, nominal, [params[i] for i in keep]
+
+
+#: The strut-braced wing's names (Chen & Sulaeman 2003, sec. VI): its parameters FORCET1 at
+#: grids 1 (the wing) and 8001 (the strut) and the cells of their one switch each.
+_SBW_PARAMETERS = ('forcet1_1', 'forcet1_8001')
+_REGION_NAMES = {(0, 0): 'nominal', (0, 1): 'strut_buckled', (1, 0): 'wing_buckled',
+                 (1, 1): 'wing_and_strut_buckled'}
+_PARAMETER_LABELS = ('wing_axial_force', 'strut_axial_force')
+
+
+def _region_names(table, cell_system, params):
+    """Region and parameter names: from the NLSYSM ids (``nlsysm<id>``; a sub-system of
+    several cells gets the cell's indices, ``nlsysm<id>_<i>_<j>``) and the parameters' cards
+    (``forcet1_1``, ``gridxr2_2_minus_gridxr2_1``); the strut-braced wing keeps the seed's
+    names (:data:`_REGION_NAMES`).
+    """
+    pnames = tuple(n for n, _row, _kind in params)
+    if pnames == _SBW_PARAMETERS and set(cell_system) == set(_REGION_NAMES):
+        return dict(_REGION_NAMES), list(_PARAMETER_LABELS)
+    count = {}
+    for sid in cell_system.values():
+        count[sid] = count.get(sid, 0) + 1
+    names = {cell: f'nlsysm{sid}' if count[sid] == 1 else
+             f'nlsysm{sid}_' + '_'.join(str(c) for c in cell)
+             for cell, sid in cell_system.items()}
+    return names, list(pnames)
+
+
+def _mkaeroz(deck):
+    """The MKAEROZ the (first) FIXMDEN names (else the first) and its Mach number, which
+    must be subsonic (the doublet-lattice method).
+    """
+    fix = deck.first('FIXMDEN', required=False)
+    idmk = fix.integer(2) if fix is not None else None
+    mk = next((c for c in deck.all('MKAEROZ') if c.integer(1) == idmk), None) \
+        or deck.first('MKAEROZ')
+    mach = mk.real(2, required=True)
+    if not 0.0 <= mach < 1.0:
+        raise BulkError(f'Mach {mach:g} is not subsonic: the doublet-lattice method is for '
+                        '0 <= M < 1 (supersonic ZONA7 is not available)', mk.source,
+                        mk.where(2))
+    kz = np.array(mk.reals(9))
+    if kz.size == 0 or np.any(kz < 0) or np.any(np.diff(kz) <= 0):
+        raise BulkError(f'the reduced frequencies must be >= 0 and increasing, got '
+                        f'{kz.tolist()} (negative k are not supported)', mk.source,
+                        mk.where(9))
+    return mk, mach
 
 
 def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
@@ -525,8 +687,7 @@ def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
     nm = phi.shape[1]
     say('dlm')
     t2 = time.perf_counter()
-    mk = deck.first('MKAEROZ')
-    mach = mk.real(2, required=True)
+    mk, mach = _mkaeroz(deck)
     kz = np.array(mk.reals(9))
     aeroz = deck.first('AEROZ')
     refc = aeroz.real(6, required=True)
@@ -559,8 +720,12 @@ def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
     t5 = time.perf_counter()
     request = rfa_request(deck, deck_path, kz, k, *rfa)
     roots = request.roots
-    fit, fit_g = fit_forces(k, Qhh, Qhg, roots, request.method, request.constraints,
-                            request.iterations, request.gust_constraints, request.gust_roots)
+    try:
+        fit, fit_g = fit_forces(k, Qhh, Qhg, roots, request.method, request.constraints,
+                                request.iterations, request.gust_constraints,
+                                request.gust_roots)
+    except ValueError as exc:             # too few reduced frequencies for the fit, say
+        raise BulkError(f'the rational fit: {exc}', mk.source, mk.where(9)) from None
     timings['rfa_s'] = time.perf_counter() - t5
     t6 = time.perf_counter()
     Qhh_verify, Qhg_verify = Qhh_all[verify], Qhg_all[verify]
@@ -598,34 +763,76 @@ def _fit_report(aero):
 def _spline_operators(src, deck_path, boxes, bending_only):
     """The load and normalwash operators of the boxes (:func:`~aeroservo_sim.aero.splines.
     normal_operators`) through the deck's splines: each box belongs to exactly one spline
-    (SPLINE2 beam, twist-free for the ``bending_only`` macroelements, or SPLINE3 rigid).
+    (SPLINE1 surface, SPLINE2 beam, twist-free for the ``bending_only`` macroelements, or
+    SPLINE3 rigid), over all boxes of its macroelements (PANLST3) or the box ids it lists
+    (PANLST1, PANLST2).
     """
-    from ..aero.splines import beam_spline, normal_operators, rigid_spline
+    from ..aero.splines import normal_operators
+    return normal_operators(boxes, _spline_function(src, deck_path, boxes, bending_only))
+
+
+def _spline_function(src, deck_path, boxes, bending_only):
+    """``spline_ops(points) -> (n_boxes, 3, n_dof)``: the translations at one point per box
+    (``points`` (n_boxes, 3)) through the box's spline (see :func:`_spline_operators`).
+    """
+    from ..aero.splines import beam_spline, rigid_spline, surface_spline
     deck, grids = src.deck, src.grids
+    box_id = np.concatenate([m.wid + np.arange(m.n_boxes) for m in deck.macroelements]) \
+        if deck.macroelements else np.zeros(0, int)
     owner = np.full(boxes.n, -1)
     for s_i, s in enumerate(deck.splines):
         mask = boxes.select(s.labels)
+        if s.boxes is not None:
+            mask &= np.array([bool(lab in s.boxes and b in s.boxes[lab])
+                              for lab, b in zip(boxes.label, box_id)])
         if np.any(owner[mask] >= 0):
             raise BulkError(f'boxes of {s.labels} are splined twice', deck_path,
-                            f'SPLINE {s.eid}')
+                            s.source or f'SPLINE {s.eid}')
         owner[mask] = s_i
     if np.any(owner < 0):
         missing = sorted(set(boxes.label[owner < 0]))
-        raise BulkError(f'macroelements {missing} have no spline', deck_path, 'SPLINE2')
+        raise BulkError(f'{int(np.sum(owner < 0))} boxes of macroelements {missing} have no '
+                        'spline', deck_path, 'SPLINE1/2/3')
+    for s in deck.splines:
+        if s.kind == 'surface' and s.dz != 0.0:
+            raise BulkError(f'SPLINE1 DZ = {s.dz:g} is not supported (DZ = 0: the spline '
+                            'interpolates the grids)', deck_path, s.source)
+
+    frames = {s_i: (_box_plane(boxes, owner == s_i) if s.cp == 0 else deck.systems[s.cp])
+              for s_i, s in enumerate(deck.splines) if s.kind == 'surface'}
 
     def spline_ops(points):
         G = np.zeros((boxes.n, 3, grids.n_dof))
         for s_i, s in enumerate(deck.splines):
             mask = owner == s_i
-            if s.kind == 'beam':
-                twist = not any(lab in bending_only for lab in s.labels)
-                G[mask] = beam_spline(grids, s.grids, deck.systems[s.cp], points[mask],
-                                      twist=twist)
-            else:
-                G[mask] = rigid_spline(grids, s.grids, points[mask])
+            if not np.any(mask):
+                continue
+            try:
+                if s.kind == 'beam':
+                    twist = not any(lab in bending_only for lab in s.labels)
+                    G[mask] = beam_spline(grids, s.grids, deck.systems[s.cp], points[mask],
+                                          twist=twist)
+                elif s.kind == 'surface':
+                    G[mask] = surface_spline(grids, s.grids, frames[s_i], points[mask])
+                else:
+                    G[mask] = rigid_spline(grids, s.grids, points[mask])
+            except (KeyError, ValueError) as exc:
+                raise BulkError(str(exc).strip("'"), deck_path, s.source) from None
         return G
 
-    return normal_operators(boxes, spline_ops)
+    return spline_ops
+
+
+def _box_plane(boxes, mask):
+    """The plane of the boxes ``mask`` (a SPLINE1 without CP: Nastran's rule, the plane of
+    the aerodynamic panels): z their mean normal, x the basic x axis in the plane.
+    """
+    from .zaero import CoordinateSystem
+    z = boxes.normal[mask].mean(axis=0)
+    z /= np.linalg.norm(z)
+    x = np.array([1.0, 0.0, 0.0]) - z[0] * z
+    x /= np.linalg.norm(x)
+    return CoordinateSystem(0, boxes.load[mask][0], np.array([x, np.cross(z, x), z]))
 
 
 def _sections(src, st):
@@ -640,7 +847,7 @@ def _sections(src, st):
     speeds = fix.reals(9)
     mgh = next((m for n_, (p_, m) in src.matrices.items()
                 if m.shape == (grids.n_dof, phi.shape[1])), None)
-    trim, gravity_note = _trim_section(deck, grids, phi, mgh, units)
+    trim, gravity_note = _trim_section(deck, grids, phi, mgh, units, src.gm)
     gust = _gust_section(deck, units, speeds)
     outputs = _outputs(deck, grids, phi, st.KPhi, units, st.table)
     limits = _limits(grids, phi, src.f06.eigenvalues, units, deck)
@@ -652,9 +859,6 @@ def _sections(src, st):
             'limits': limits}
 
 
-_REGION_NAMES = {(0, 0): 'nominal', (0, 1): 'strut_buckled', (1, 0): 'wing_buckled',
-                 (1, 1): 'wing_and_strut_buckled'}
-_PARAMETER_LABELS = ('wing_axial_force', 'strut_axial_force')
 _NPZ = 'arrays.npz'
 
 
@@ -664,23 +868,32 @@ def _ref(array):
 
 
 def _stiffness_name(sid):
-    return f'K_nlsysm{sid}'
+    return 'K_modes' if sid is None else f'K_nlsysm{sid}'
+
+
+_PARAMETER_UNITS = {'force': 'N', 'length': 'm', 'angle': 'rad'}
+
+
+def _parameter_si(units, kind, x):
+    """A parameter's row or breakpoints in SI: forces, translations (lengths) or angles."""
+    return {'force': units.force_si, 'length': units.length_si,
+            'angle': lambda v: np.asarray(v, float)}[kind](x)
 
 
 def _arrays(src, st, aero, sections, deck_path):
     """Stage 5: every array of the ``.npz`` in SI (:class:`Units`), the GAFs first."""
-    units, nm = src.units, src.phi.shape[1]
+    units = src.units
     k, boxes = aero.k, aero.boxes
     arrays = {'k': k, 'Qhh': units.gaf_si(aero.Qhh), 'Qhg': units.gaf_si(aero.Qhg),
               'k_verify': aero.k_verify, 'Qhh_verify': units.gaf_si(aero.Qhh_verify),
               'Qhg_verify': units.gaf_si(aero.Qhg_verify),
-              'M': units.generalized_si(np.eye(nm)),
+              'M': units.generalized_si(np.diag(src.gm)),
               'phi': src.phi, 'box_area': boxes.area, 'box_load': boxes.load,
               'box_normal': boxes.normal}
     for sid, K in st.stiff.items():
         arrays[_stiffness_name(sid)] = units.generalized_si(K)
-    for name, row in st.params:
-        arrays[f'parameter_{name}'] = units.force_si(row)
+    for name, row, kind in st.params:
+        arrays[f'parameter_{name}'] = _parameter_si(units, kind, row)
     arrays.update(sections['trim_arrays'])
     # steady load per radian of rigid angle of attack (normalwash N_z on every box) per unit
     # dynamic pressure: the gust column at k = 0 (the gust angle w_g / U is an incidence)
@@ -697,18 +910,22 @@ def _model(deck_path, src, st, aero, sections):
     its matrices as references into the ``.npz``.
     """
     units, fem_file, nm = src.units, src.fem_file, src.phi.shape[1]
-    names = [f'mode{i + 1}' for i in range(nm)]
+    modes = src.f06.modes
+    names = [f'mode{m}' for m in modes]
     freqs = src.f06.frequencies_hz
     speed = sections['speed']
+    kind = 'ZAERO NLFLTR' if st.table is not None else 'ZAERO, linear: no NLFLTR'
+    mass = ['unit modal mass' if g == 1.0 else f'generalized mass {g:.6g}' for g in src.gm]
     model = {
         'name': os.path.splitext(os.path.basename(deck_path))[0],
-        'description': f'Imported from {os.path.basename(deck_path)} (ZAERO NLFLTR) by '
+        'description': f'Imported from {os.path.basename(deck_path)} ({kind}) by '
                        f'aeroservo-sim import-zaero: {nm} modes of {fem_file}, doublet-lattice '
                        f'GAFs at M = {aero.mach}, {aero.request.describe()}. SI units.',
         'coordinates': [{'name': n, 'unit': '-', 'description':
-                         f'mode {i + 1} of {fem_file} ({freqs[i]:.3f} Hz), unit modal mass '
+                         f'mode {modes[i]} of {fem_file} ({freqs[i]:.3f} Hz), {mass[i]} '
                          f'in {units.mass}-{units.length}'} for i, n in enumerate(names)],
-        'structure': {'M': _ref('M'), 'K': _ref(_stiffness_name(st.cell_system[(0, 0)]))},
+        'structure': {'M': _ref('M'),
+                      'K': _ref(_stiffness_name(st.cell_system[st.nominal_cell]))},
         'aerodynamics': {'type': 'tabulated', 'file': _NPZ,
                          'reference_length': float(units.length_si(aero.b)), 'gust': True,
                          'rfa': _rfa_section(aero.request),
@@ -721,25 +938,28 @@ def _model(deck_path, src, st, aero, sections):
                    'flutter_scan': [round(speed * 0.25, 1), round(speed * 1.75, 1), 301]},
         'nonlinear_parameters': [],
         'regions': [],
-        'nominal_region': 'nominal',
+        'nominal_region': st.names[st.nominal_cell],
         'outputs': sections['outputs'],
         'limits': sections['limits'],
         'trim': sections['trim'],
         'gusts': sections['gusts'],
     }
-    for (name, row), bp, label in zip(st.params, _breakpoints(st, units), _PARAMETER_LABELS):
+    if not model['outputs']:
+        del model['outputs']          # no MLDPRNT: the schema's default, every coordinate
+    for (name, row, kind), bps, label in zip(st.params, _breakpoints(st, units), st.labels):
         model['nonlinear_parameters'].append({
-            'name': label, 'unit': 'N', 'coefficients': _ref(f'parameter_{name}'),
-            'breakpoints': [float(bp)]})
+            'name': label, 'unit': _PARAMETER_UNITS[kind], 'coefficients':
+            _ref(f'parameter_{name}'), 'breakpoints': [float(bp) for bp in bps]})
     for cell, sid in st.cell_system.items():
-        model['regions'].append({'name': _REGION_NAMES[cell], 'cell': list(cell),
+        model['regions'].append({'name': st.names[cell], 'cell': list(cell),
                                  'K': _ref(_stiffness_name(sid))})
     return model
 
 
 def _breakpoints(st, units):
-    """The switching breakpoint of each nonlinear parameter [N]."""
-    return [units.force_si(x) for x in st.switches]
+    """The switching breakpoints of each nonlinear parameter, in SI."""
+    return [_parameter_si(units, kind, np.asarray(sw, float))
+            for (_n, _row, kind), sw in zip(st.params, st.switches)]
 
 
 def _report(deck_path, src, st, aero, sections, bending_only):
@@ -757,16 +977,29 @@ def _report(deck_path, src, st, aero, sections, bending_only):
         'rfa_max_element_error': float(aero.fit.element_error.max()),
         'rfa_gust_max_element_error': float(aero.fit_g.element_error.max()),
         'fit_verification': _fit_report(aero),
-        'regions': {_REGION_NAMES[c]: f'NLSYSM {sid} ({st.nlsysm[sid]})'
+        'regions': {st.names[c]: (f'NLSYSM {sid} ({st.nlsysm[sid]})' if sid is not None
+                                  else "the modes' own stiffness (no NLFLTR)")
                     for c, sid in st.cell_system.items()},
-        'breakpoints_N': [float(x) for x in _breakpoints(st, units)],
+        **_breakpoint_report(st, units),
         'gravity': sections['gravity'],
         'frequencies_hz': src.f06.frequencies_hz.tolist(),
         'bending_only_splines': sorted(bending_only),
     }
 
 
-def _trim_section(deck, grids, phi, mgh, units):
+def _breakpoint_report(st, units):
+    """The report's breakpoints: ``breakpoints_N`` (one per force parameter, the seed's form)
+    or ``breakpoints`` ({parameter: [values] with its unit}).
+    """
+    bps = _breakpoints(st, units)
+    if st.params and all(k == 'force' for _n, _r, k in st.params) and all(
+            b.size == 1 for b in bps):
+        return {'breakpoints_N': [float(b[0]) for b in bps]}
+    return {'breakpoints': {lab: [float(x) for x in b] + [_PARAMETER_UNITS[k]]
+                            for lab, b, (_n, _r, k) in zip(st.labels, bps, st.params)}}
+
+
+def _trim_section(deck, grids, phi, mgh, units, gm=None):
     """Trim cases (MLDTRIM + DMI), the steady aero column is added by the caller's model
     (``aero_per_alpha`` = Re Q_hG(0)); the gravity column from M_gg Phi.
     """
@@ -778,7 +1011,8 @@ def _trim_section(deck, grids, phi, mgh, units):
         # of the same mode gives M_gg R for the unit translation R, so the inertial load of
         # one g is -g Phi^T M_gg R_z for every mode. Columns of buckled.mgh do not all match
         # the f06 modes (signs, mixed pairs): only the rigid one is used, after checking it.
-        C = phi.T @ mgh
+        gm = np.ones(phi.shape[1]) if gm is None else np.asarray(gm, float)
+        C = (phi.T @ mgh) / gm[None, :]                   # the identity for the f06 modes
         rigid = [i for i in range(phi.shape[1]) if abs(C[i, i] - 1) < 1e-6
                  and np.allclose(C[:, i], np.eye(phi.shape[1])[i], atol=1e-6)]
         rz = np.zeros(grids.n_dof)
@@ -875,8 +1109,12 @@ def _outputs(deck, grids, phi, KPhi, units, table):
             dof = _dof(grids, gid, comp)
             name = f'{kind.lower()}_{gid}'
             if kind.startswith('FORCE'):
+                if KPhi is None:
+                    raise BulkError(f'output {kind} needs the force-recovery stiffness (ALTER '
+                                    '... NOMKGG: ASSIGN MATRIX)', c.source, c.where(j))
                 arrays[f'out_{name}'] = units.force_si(KPhi[dof])
                 outs.append({'name': name, 'unit': 'N', 'kind': 'displacement',
+                             'label': output_label(deck, grids, kind, gid),
                              'coefficients': {'npz': 'arrays.npz', 'array': f'out_{name}'}})
             elif kind.startswith('GRIDX') or kind.startswith('GRIDG'):
                 rot = comp > 3
@@ -885,6 +1123,7 @@ def _outputs(deck, grids, phi, KPhi, units, table):
                 acc = kind.startswith('GRIDG')
                 outs.append({'name': name, 'unit': ('rad' if rot else 'm') + (
                     '/s^2' if acc else ''), 'kind': 'acceleration' if acc else 'displacement',
+                    'label': output_label(deck, grids, kind, gid),
                     'coefficients': {'npz': 'arrays.npz', 'array': f'out_{name}'}})
             else:
                 raise BulkError(f'output {kind} is not supported', c.source, c.where(j))
@@ -897,16 +1136,85 @@ def _outputs(deck, grids, phi, KPhi, units, table):
         row = phi[_dof(grids, last, 1)] - phi[_dof(grids, first, 1)]
         arrays['out_strut_elongation'] = units.length_si(row)
         outs.append({'name': 'strut_elongation', 'unit': 'm', 'kind': 'displacement',
+                     'label': f'strut elongation (grid {last} - grid {first})',
                      'coefficients': {'npz': 'arrays.npz', 'array': 'out_strut_elongation'}})
     return {'list': outs, '_arrays': arrays}
 
 
+#: The strut-braced wing's outputs as the seed names them (Chen & Sulaeman 2003, Figs 12-14);
+#: every other deck's from :func:`output_label`'s rule.
+_SBW_OUTPUT_LABELS = {
+    ('FORCET1', 1): 'wing axial force (grid 1)',
+    ('FORCET1', 8001): 'strut axial force (grid 8001)',
+    ('GRIDGT3', 63): 'wing tip vertical acceleration (grid 63)',
+    ('GRIDGT3', 43): 'wing-strut junction vertical acceleration (grid 43)',
+    ('GRIDXT1', 8035): 'strut axial displacement (grid 8035)',
+    ('GRIDXT1', 8041): 'strut axial displacement (grid 8041)',
+}
+_QUANTITY = {'FORCE': ('force', 'moment'), 'GRIDX': ('displacement', 'rotation'),
+             'GRIDG': ('acceleration', 'angular acceleration')}
+
+
+def _direction(axis):
+    """A word for a unit vector in basic: vertical, fore-aft, spanwise, or None."""
+    for i, word in ((2, 'vertical'), (0, 'fore-aft'), (1, 'spanwise')):
+        if abs(axis[i]) > 0.999:
+            return word
+    return None
+
+
+def output_label(deck, grids, kind, gid):
+    """What a person reads for an MLDPRNT output (the model file's ``label``).
+
+    The strut-braced wing's outputs have the seed's names (:data:`_SBW_OUTPUT_LABELS`); any
+    other: the component (the CAERO7 label of the first spline holding the grid, ``tip`` or
+    ``root`` where the grid is the spline's outermost or innermost in y), the direction
+    (``vertical``, ``fore-aft``, ``spanwise`` where the grid's displacement axis is one of
+    basic's, else ``T1 (displacement system)``), the quantity and the grid: ``WING tip vertical
+    acceleration (grid 63)``.
+    """
+    if len(deck.macroelements) == 4 and (kind, gid) in _SBW_OUTPUT_LABELS and {
+            m.label for m in deck.macroelements} == {'WINGIB', 'WINGOB', 'STRUT', 'OFFSET'}:
+        return _SBW_OUTPUT_LABELS[(kind, gid)]
+    comp = _COMPONENT.get(kind[-2:], 1)
+    quantity = _QUANTITY.get(kind[:-2], (kind.lower(), kind.lower()))[comp > 3]
+    i = grids.index(gid)
+    axis = grids.axes[i][(comp - 1) % 3]
+    word = _direction(axis)
+    if word is None:                      # an axis of the grid's own displacement system
+        word = f'{kind[-2:]} (displacement system)'
+    if comp > 3:
+        word = {'vertical': 'about z', 'fore-aft': 'about x', 'spanwise': 'about y'}.get(
+            word, word)
+        text = f'{quantity} {word}'
+    else:
+        text = f'{word} {quantity}'
+    where = ''
+    for sp in deck.splines:
+        if gid in sp.grids:
+            ys = [grids.positions[grids.index(g)][1] for g in sp.grids if g in grids.ids]
+            y = grids.positions[i][1]
+            end = ' tip' if y >= max(ys) and len(ys) > 1 else (
+                ' root' if y <= min(ys) and len(ys) > 1 else '')
+            where = f'{"/".join(sp.labels)}{end} '
+            break
+    return f'{where}{text} (grid {gid})'
+
+
 def write_model(result, folder, name='model.yaml'):
     """Write ``result`` as ``folder/name`` and ``folder/arrays.npz`` (atomically each)."""
+    return write_model_files(folder, name, result.arrays, _yaml_text(result))
+
+
+def write_model_files(folder, name, arrays, text):
+    """Write a model file's ``text`` as ``folder/name`` and its ``arrays`` as
+    ``folder/arrays.npz``, each atomically (a failure leaves no partial file; every importer
+    writes its model this way). Returns the model file's path.
+    """
     import tempfile
     os.makedirs(folder, exist_ok=True)
-    for fname, writer in (('arrays.npz', lambda f: np.savez_compressed(f, **result.arrays)),
-                          (name, lambda f: f.write(_yaml_text(result).encode()))):
+    for fname, writer in (('arrays.npz', lambda f: np.savez_compressed(f, **arrays)),
+                          (name, lambda f: f.write(text.encode()))):
         fd, tmp = tempfile.mkstemp(dir=folder, suffix='.tmp')
         try:
             with os.fdopen(fd, 'wb') as f:

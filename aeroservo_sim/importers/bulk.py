@@ -8,9 +8,15 @@ Format", and of the ZAERO User's Manual (which follows it):
   continuation marker;
 * large field: a name ending with ``*`` (Nastran) or one of :data:`LARGE_FIELD_CARDS`
   (ZAERO's ``DMIL``), an 8-column name and four 16-column data fields per line;
-* free field: fields separated by commas;
-* continuation: a following line whose first column is ``+``, ``*`` or blank continues the
-  card (the markers themselves are not checked, as ZAERO does not require them to match);
+* free field: fields separated by commas, in the same places as the fixed fields: field 1
+  the name (or the continuation marker), fields 2-9 data (2-5 on a large-field line, a name
+  ending with ``*`` or a continuation starting with ``*``), field 10 the continuation marker;
+  a short line is padded with blank fields, more than ten fields on a line is an error;
+* continuation: a following line whose first field starts with ``+`` (small field), ``*``
+  (large field) or is blank (automatic continuation; the width of the card's own lines)
+  continues the card (the markers themselves are not checked, as ZAERO does not require them
+  to match); fixed- and free-field lines may be mixed within a card;
+* tabs: a tab moves to the next multiple of 8 columns (on fixed-field lines);
 * comments: everything after ``$``.
 
 Numbers follow Nastran's real-number rules: ``1.26+05`` and ``-3.6-05`` are 1.26e5 and
@@ -162,6 +168,25 @@ def _fixed_fields(line, large):
     return line[:8], [d.strip() or None for d in data]
 
 
+def _free_fields(text, large, source, lineno):
+    """Field 1 and the data fields of a comma-separated line, padded to the line's width
+    (8 data fields, 4 on a large-field line); field 10 (the continuation marker) dropped.
+    """
+    parts = [p.strip() or None for p in text.rstrip().split(',')]
+    width = 4 if large else 8
+    data = parts[1:]
+    if len(data) > width + 1 and any(data[width + 1:]):
+        raise BulkError(f'{(parts[0] or "a continuation")!s} has more than {width + 2} fields '
+                        f'on one free-field line (field {width + 2} is the continuation '
+                        'marker: continue on the next line)', source, f'line {lineno}')
+    data = data[:width]
+    return parts[0] or '', data + [None] * (width - len(data))
+
+
+def _is_continuation(first):
+    return not first or first[0] in '+*'
+
+
 def split_sections(lines):
     """Split a deck into (executive, case control, bulk) lists of (line number, text).
 
@@ -199,34 +224,39 @@ def read_cards(numbered_lines, source):
     """
     cards = []
     current = None
-    large = False
+    large = False                          # the width of the current card's own lines
     for lineno, raw in numbered_lines:
-        text = _strip_comment(raw.expandtabs(8))
+        text = _strip_comment(raw)
         if not text.strip():
             continue
         if text.strip().upper().startswith('ENDDATA'):
             break
-        first = text[:1]
-        if current is not None and first in ('+', '*', ' ') and ',' not in text[:8]:
-            _, data = _fixed_fields(text, large)
+        free = ',' in text
+        if free:
+            first = text.split(',', 1)[0].strip()
+        else:
+            text = text.expandtabs(8)
+            first = text[:8].strip()
+        if current is not None and _is_continuation(first):
+            wide = (first.startswith('*') or (not first and large)
+                    or current.name in LARGE_FIELD_CARDS)
+            if free:
+                _, data = _free_fields(text, wide, source, lineno)
+            else:
+                _, data = _fixed_fields(text, wide)
             current.fields.extend(data)
             continue
-        if ',' in text:
-            parts = [p.strip() or None for p in text.rstrip().split(',')]
-            name = (parts[0] or '').upper()
-            if current is not None and (not name or name.startswith('+')):
-                current.fields.extend(parts[1:])
-                continue
-            large = name.endswith('*')
-            current = Card(name.rstrip('*'), parts[1:], source, lineno)
-            cards.append(current)
-            continue
-        name = text[:8].strip().upper()
+        if _is_continuation(first):
+            raise BulkError(f'a continuation line ({first or "blank first field"!s}) '
+                            'follows no card', source, f'line {lineno}')
+        name = first.upper()
+        if not re.match(r'^[A-Z][A-Z0-9]*\*?$', name):
+            raise BulkError(f'cannot read the card name {first!r}', source, f'line {lineno}')
         large = name.endswith('*') or name in LARGE_FIELD_CARDS
-        _, data = _fixed_fields(text, large)
-        if not name or not re.match(r'^[A-Z][A-Z0-9]*\*?$', name):
-            raise BulkError(f'cannot read the card name {text[:8].strip()!r}', source,
-                            f'line {lineno}')
+        if free:
+            _, data = _free_fields(text, large, source, lineno)
+        else:
+            _, data = _fixed_fields(text, large)
         current = Card(name.rstrip('*'), data, source, lineno)
         cards.append(current)
     for c in cards:                       # trailing blanks carry no information

@@ -17,7 +17,7 @@ import numpy as np
 from ..inputs import limits
 from .bulk import BulkError, parse_number, read_cards, read_lines
 
-__all__ = ['read_op4', 'read_f06', 'ModalResults']
+__all__ = ['read_op4', 'read_op4_all', 'read_f06', 'ModalResults']
 
 
 def _read_text(path, limit, what):
@@ -48,11 +48,36 @@ def read_op4(path, expected_shape=None, name=None):
     Returns
     -------
     matrix : ndarray (rows, cols)
+        Real (NTYPE 1, 2) or complex (NTYPE 3, 4: each record's values are real and
+        imaginary parts in turn, NW counting both).
     header_name : str
     """
+    for mat, mname in read_op4_all(path, name=name, first=True):
+        if expected_shape is not None and mat.shape != tuple(expected_shape):
+            raise BulkError(f'has shape {mat.shape} but should be {tuple(expected_shape)}',
+                            str(path), mname)
+        return mat, mname
+    raise BulkError(f'no matrix named {name!r}', str(path))
+
+
+def read_op4_all(path, name=None, first=False):
+    """Every matrix of an ASCII OP4 file (or those named ``name``), in file order.
+
+    Nastran's ``OUTPUT4`` of a list of matrices (QHH of each Mach number and reduced
+    frequency) writes them one after the other under the same name.
+
+    Returns
+    -------
+    list of (ndarray, str)
+        Each matrix (real or complex) and its header name.
+    """
     lines = _read_text(path, limits.MATRIX_FILE_BYTES, 'OP4 matrix file')
+    out = []
     i = 0
     while i < len(lines):
+        if not lines[i].strip():
+            i += 1
+            continue
         head = lines[i]
         # fixed columns (4I8, A8, format): "     432     432       1       2SKGG    1P,5E16.9"
         try:
@@ -66,14 +91,16 @@ def read_op4(path, expected_shape=None, name=None):
         if nrow < 0:
             raise BulkError('BIGMAT (sparse) OP4 records are not supported; write the matrix '
                             'with OUTPUT4 in the dense form', str(path), f'{mname} header')
-        if ntype not in (1, 2):
-            raise BulkError(f'OP4 type {ntype} (complex) is not supported; real only',
-                            str(path), f'{mname} NTYPE')
-        if ncol < 1 or nrow < 1 or 8 * nrow * ncol > limits.ARRAY_BYTES:
+        if ntype not in (1, 2, 3, 4):
+            raise BulkError(f'OP4 type {ntype} is not 1 to 4 (real or complex, single or '
+                            'double)', str(path), f'{mname} NTYPE')
+        cplx = ntype in (3, 4)
+        per = 16 if cplx else 8
+        if ncol < 1 or nrow < 1 or per * nrow * ncol > limits.ARRAY_BYTES:
             raise BulkError(f'declares a {nrow} x {ncol} matrix; expected at least 1 x 1 and at '
                             f'most {limits.ARRAY_BYTES // limits.MIB} MB of values',
                             str(path), f'{mname} header')
-        mat = np.zeros((nrow, ncol))
+        mat = np.zeros((nrow, ncol), complex if cplx else float)
         i += 1
         while True:
             if i >= len(lines):
@@ -98,18 +125,25 @@ def read_op4(path, expected_shape=None, name=None):
                 i += 1
             if icol > ncol:
                 break
-            if icol < 1 or irow < 1 or irow - 1 + nw > nrow:
-                raise BulkError(f'record column {icol} rows {irow}..{irow + nw - 1} lies '
+            if cplx:
+                if nw % 2:
+                    raise BulkError(f'column {icol}: a complex record has an odd number of '
+                                    f'values ({nw})', str(path), mname)
+                vals = np.asarray(values[:nw]).reshape(-1, 2) @ np.array([1.0, 1j])
+            else:
+                vals = values[:nw]
+            n = len(vals)
+            if icol < 1 or irow < 1 or irow - 1 + n > nrow:
+                raise BulkError(f'record column {icol} rows {irow}..{irow + n - 1} lies '
                                 f'outside the {nrow} x {ncol} matrix', str(path), mname)
-            mat[irow - 1:irow - 1 + nw, icol - 1] = values[:nw]
+            mat[irow - 1:irow - 1 + n, icol - 1] = vals
         if name is None or mname.upper() == name.upper():
-            if expected_shape is not None and mat.shape != tuple(expected_shape):
-                raise BulkError(f'has shape {mat.shape} but should be {tuple(expected_shape)}',
-                                str(path), mname)
             if not np.all(np.isfinite(mat)):
                 raise BulkError('contains NaN or Inf', str(path), mname)
-            return mat, mname
-    raise BulkError(f'no matrix named {name!r}', str(path))
+            out.append((mat, mname))
+            if first:
+                return out
+    return out
 
 
 class ModalResults:
@@ -122,14 +156,18 @@ class ModalResults:
     eigenvalues : ndarray (n_modes,)
         omega^2 [rad^2/s^2].
     generalized_mass : ndarray (n_modes,)
+        As the table gives it (unit or not: the importer keeps the modes as they are).
+    modes : list of int
+        The mode numbers of the table whose eigenvectors the file prints (the model's modes).
     grids : list of int
         Grid ids of the eigenvector tables, in g-set order (sorted by id).
     shapes : ndarray (n_grids * 6, n_modes)
         Eigenvectors, T1 T2 T3 R1 R2 R3 of each grid in its displacement coordinate system.
     """
 
-    def __init__(self, cards, eigenvalues, generalized_mass, grids, shapes):
+    def __init__(self, cards, eigenvalues, generalized_mass, grids, shapes, modes=None):
         self.cards = cards
+        self.modes = list(modes) if modes is not None else list(range(1, len(eigenvalues) + 1))
         self.eigenvalues = eigenvalues
         self.generalized_mass = generalized_mass
         self.grids = grids
@@ -140,8 +178,15 @@ class ModalResults:
         return np.sqrt(np.maximum(self.eigenvalues, 0.0)) / (2 * np.pi)
 
 
+#: The column ruler above the bulk-data echo: ``COUNT        .   1  ..   2  ..   3``.
+_ECHO_RULER = re.compile(r'COUNT\s+\.\s+1\s+\.\.\s+2\s+\.\.\s+3')
+
+
 def read_f06(path):
     """Read the bulk-data echo, eigenvalues and real eigenvectors of a Nastran f06.
+
+    The modes are those whose eigenvectors the file prints (each with its row of the
+    eigenvalue table, which may list more modes); their generalized masses as printed.
 
     Returns
     -------
@@ -156,8 +201,12 @@ def read_f06(path):
     src = str(path)
     echo = []
     in_echo = False
+    title = 'S O R T E D   B U L K   D A T A   E C H O'
+    titled = any(title in ln for ln in lines)
     for n, ln in enumerate(lines, start=1):
-        if 'S O R T E D   B U L K   D A T A   E C H O' in ln:
+        # the echo's title, or without one its column ruler (HA144's f06: ECHO = SORTED
+        # printed without the title)
+        if title in ln if titled else _ECHO_RULER.search(ln):
             in_echo = True
             continue
         if in_echo:
@@ -206,10 +255,18 @@ def read_f06(path):
                                 f'eigenvector {mode}') from None
     if not vectors:
         raise BulkError('no REAL EIGENVECTOR tables', src)
+    # the modes are those with printed eigenvectors: an f06 often prints the eigenvalue
+    # table of every mode extracted but the vectors of some only (ZAERO's HA145E example:
+    # 37 eigenvalues, the vectors of modes 1-4); each must have its row in the table
     modes = sorted(vectors)
-    if modes != list(range(1, len(modes) + 1)) or set(modes) != set(eig):
-        raise BulkError(f'eigenvectors of modes {modes} do not match the eigenvalues of '
-                        f'modes {sorted(eig)}', src, 'eigenvectors')
+    missing = [m for m in modes if m not in eig]
+    if missing:
+        raise BulkError(f'eigenvectors of modes {missing} have no row in the REAL EIGENVALUES '
+                        f'table (modes {min(eig)}-{max(eig)})', src, 'eigenvectors')
+    if any(not gmass[m] > 0 for m in modes):
+        bad = [m for m in modes if not gmass[m] > 0]
+        raise BulkError(f'modes {bad} have eigenvectors but a generalized mass that is not '
+                        '> 0', src, 'REAL EIGENVALUES')
     grids = sorted(vectors[modes[0]])
     shapes = np.zeros((6 * len(grids), len(modes)))
     for j, md in enumerate(modes):
@@ -218,5 +275,7 @@ def read_f06(path):
                             f'eigenvector {md}')
         for g, gid in enumerate(grids):
             shapes[6 * g:6 * g + 6, j] = vectors[md][gid]
-    return ModalResults(cards, np.array([eig[m] for m in modes]),
-                        np.array([gmass[m] for m in modes]), grids, shapes)
+    out = ModalResults(cards, np.array([eig[m] for m in modes]),
+                       np.array([gmass[m] for m in modes]), grids, shapes, modes)
+    out.source = src
+    return out

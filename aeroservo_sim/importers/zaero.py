@@ -11,9 +11,14 @@ REFS, REFX/Y/Z), ``MKAEROZ`` (IDMK, MACH, ..., reduced frequencies k = omega (RE
 ``FIXMDEN`` (density, units, velocities), ``FLUTTER``, ``AEROLAG`` (number of lags and
 optional values), ``CAERO7`` (a wing macroelement: NSPAN and NCHORD are numbers of division
 *points*, LSPAN an AEFACT of spanwise percentages), ``AEFACT``, ``PANLST3`` (all boxes of the
-named macroelements), ``SET1`` (with THRU), ``SPLINE2`` (beam spline: EID, MODEL, SETK, SETG,
+named macroelements), ``PANLST1`` (MACROID and the corner boxes of a rectangle of its boxes),
+``PANLST2`` (MACROID and box ids, with THRU), ``SET1`` (with THRU), ``SPLINE1`` (surface
+spline: EID, MODEL, CP, SETK, SETG, DZ; the plane is the xy plane of CP, without CP the plane
+of the boxes it splines), ``SPLINE2`` (beam
+spline: EID, MODEL, SETK, SETG,
 DZ, EPS, CP, CURV; the beam axis is the y axis of CP), ``SPLINE3`` (EID, MODEL, CP, SETK,
-SETG), ``CORD2R``, ``GRID``, ``DMI`` / ``DMIL`` (real column matrices), ``MLDTRIM`` (SETID,
+SETG), ``ATTACH`` (EID, MODEL, SETK, IDGRID: the boxes move rigidly with one grid),
+``CORD2R``, ``GRID``, ``DMI`` / ``DMIL`` (real column matrices), ``MLDTRIM`` (SETID,
 gravity, load factor, ..., DMI name of the modal trim vector; then trim variables and values),
 ``DGUST`` (ID, type, LG, WG/V, X0, TMAX, DT), ``NLFLTR`` (nonlinear parameters and the table
 of NLSYSM ids over their breakpoints), ``NLSYSM``, ``MLDPRNT``.
@@ -94,18 +99,32 @@ class Macroelement:
 
 @dataclass
 class Spline:
-    """SPLINE2 (``kind='beam'``, axis = y of ``cp``) or SPLINE3 (``kind='rigid'``)."""
+    """SPLINE1 (``kind='surface'``, the plane = xy of ``cp``), SPLINE2 (``kind='beam'``,
+    axis = y of ``cp``) or SPLINE3 (``kind='rigid'``).
+
+    ``labels`` are the macroelements it covers; ``boxes`` maps a label to the box ids it
+    takes of that macroelement (ZAERO numbers a CAERO7's boxes from its WID, chordwise first),
+    or is None for all boxes of every label (PANLST3).
+    """
 
     eid: int
     kind: str
     labels: list
     grids: list
     cp: int = 0
+    boxes: dict = None
+    dz: float = 0.0
+    source: str = ''
 
 
 @dataclass
 class NonlinearTable:
-    """NLFLTR: two nonlinear parameters and the NLSYSM id of each (row, column) breakpoint."""
+    """NLFLTR: one or two nonlinear parameters and the NLSYSM id at each (row, column)
+    breakpoint; with one parameter the table has one column (a dummy breakpoint).
+
+    ``parameters`` holds, per parameter, its terms ``[(kind, grid, scale), ...]`` (a
+    parameter may be a sum of terms: the freeplay example's beta = R2(2) - R2(1)).
+    """
 
     setid: int
     flutter_id: int
@@ -113,7 +132,7 @@ class NonlinearTable:
     dgust: int
     mldtime: int
     mldprnt: int
-    parameters: list            # [(kind, grid, scale), ...] e.g. ('FORCET1', 1, 1.0)
+    parameters: list            # [[(kind, grid, scale), ...], ...] e.g. [[('FORCET1', 1, 1.)]]
     interpolation: str
     column_breakpoints: np.ndarray
     row_breakpoints: np.ndarray
@@ -135,7 +154,7 @@ class ZaeroDeck:
     dmi: dict
     nlfltr: list                 # NLFLTR cards; parsed by nonlinear_tables()
     case_control: list = field(default_factory=list)
-    unsupported_splines: list = field(default_factory=list)
+    unsupported_splines: list = field(default_factory=list)   # cards of NOT_SUPPORTED
 
     def first(self, name, required=True):
         hits = [c for c in self.cards if c.name == name]
@@ -176,12 +195,12 @@ def _assigns(executive, path):
     return out
 
 
-def _set1(card):
+def _set1(card, start=2):
     sid = card.integer(1, required=True)
-    ids, i = [], 2
-    raw = [card.raw(j) for j in range(2, len(card.fields) + 1)]
-    while i - 2 < len(raw):
-        v = raw[i - 2]
+    ids, i = [], start
+    raw = [card.raw(j) for j in range(start, len(card.fields) + 1)]
+    while i - start < len(raw):
+        v = raw[i - start]
         if v is None:
             i += 1
             continue
@@ -237,6 +256,59 @@ def _caero7(card, aefact):
     return Macroelement(wid, label, root, rch, tip, tch, span, np.linspace(0.0, 1.0, nchord))
 
 
+def _panel_lists(cards, macros):
+    """PANLST1 (SETID, MACROID, BOX1, BOX2: the boxes of the rectangle with corners BOX1 and
+    BOX2), PANLST2 (SETID, MACROID, box ids with THRU) and PANLST3 (SETID, labels: all boxes)
+    -> {SETID: (labels, {label: set of box ids} or None)}. Box ids of a CAERO7 run from its
+    WID, chordwise first then strip by strip.
+    """
+    by_wid = {m.wid: m for m in macros}
+    out = {}
+    for c in cards:
+        if c.name == 'PANLST3':
+            out[c.integer(1, required=True)] = (
+                [c.text(i) for i in range(2, len(c.fields) + 1) if c.raw(i)], None)
+        elif c.name in ('PANLST1', 'PANLST2'):
+            sid, wid = c.integer(1, required=True), c.integer(2, required=True)
+            m = by_wid.get(wid)
+            if m is None:                 # raised if a SPLINE1/2/3 uses it (not a SPLINE0)
+                out[sid] = BulkError(f'MACROID {wid} is not a CAERO7 of the deck', c.source,
+                                     c.where(2))
+                continue
+            nchord = m.chord_fractions.size - 1
+            first, last = m.wid, m.wid + m.n_boxes - 1
+            if c.name == 'PANLST1':
+                b1 = c.integer(3, required=True)
+                b2 = c.integer(4, b1)
+                ids = set()
+                for b in (b1, b2):
+                    if not first <= b <= last:
+                        raise BulkError(f'box {b} is not a box of CAERO7 {wid} ({first}-{last})',
+                                        c.source, c.where(3))
+                (s1, c1), (s2, c2) = (divmod(b - first, nchord) for b in (b1, b2))
+                for s_ in range(min(s1, s2), max(s1, s2) + 1):
+                    for c_ in range(min(c1, c2), max(c1, c2) + 1):
+                        ids.add(first + s_ * nchord + c_)
+            else:
+                _sid, raw = _set1(c, start=3)
+                ids = set(raw)
+                bad = sorted(b for b in ids if not first <= b <= last)
+                if bad:
+                    raise BulkError(f'boxes {bad[:5]} are not boxes of CAERO7 {wid} '
+                                    f'({first}-{last})', c.source, c.where(3))
+            entry = out.get(sid, ([], {}))
+            if isinstance(entry, BulkError):
+                continue
+            labels, boxes = entry
+            if boxes is None:
+                raise BulkError(f'panel list {sid} is defined twice', c.source, c.where(1))
+            if m.label not in labels:
+                labels.append(m.label)
+            boxes.setdefault(m.label, set()).update(ids)
+            out[sid] = (labels, boxes)
+    return out
+
+
 def _dmi(cards, path):
     """DMI headers with DMIL (or DMI) column entries -> {name: ndarray (rows, cols)}."""
     out = {}
@@ -262,18 +334,38 @@ def _dmi(cards, path):
 
 
 def _nlfltr(card):
+    """NLFLTR: SETID, FLUTTER, ..., MLDPRNT (fields 1-8); from field 9 two parameter blocks
+    of 8 fields (an integer, then terms TYPE GRID SCALE until NONE or the block's end; a
+    block without terms is no parameter: the freeplay example's second block); then INTERP
+    and up to seven column breakpoints (the second parameter's; one dummy with one
+    parameter), then one 8-field line per row breakpoint (the first parameter's): its value
+    and the NLSYSM id at each column breakpoint. The leading integer of a parameter block is
+    not interpreted.
+    """
     f = card
     setid = f.integer(1, required=True)
     params = []
-    # field 9 onward: blocks of 8 fields; parameter blocks start with an integer count
     i = 9
-    while i <= len(f.fields) and (f.raw(i) or '').isdigit():
-        kind, grid, scale = f.text(i + 1, required=True), f.integer(i + 2, required=True), \
-            f.real(i + 3, 1.0)
-        params.append((kind, grid, scale))
+    for _block in range(2):
+        if not (f.raw(i) or '').lstrip('+').isdigit():
+            break
+        terms, j = [], i + 1
+        while j + 1 < i + 8:
+            kind = f.text(j)
+            if kind is None or kind.upper() == 'NONE':
+                break
+            terms.append((kind.upper(), f.integer(j + 1, required=True), f.real(j + 2, 1.0)))
+            j += 3
+        if terms:
+            params.append(terms)
         i += 8
     interp = f.text(i, required=True)
+    if interp.upper() != 'LINEAR':
+        raise BulkError(f'interpolation {interp!r} is not supported (LINEAR)', card.source,
+                        card.where(i))
     cols = np.array(f.reals(i + 1, i + 7))
+    if cols.size == 0:
+        raise BulkError('the table has no column breakpoints', card.source, card.where(i + 1))
     rows, table = [], []
     i += 8
     while i <= len(f.fields):
@@ -284,12 +376,25 @@ def _nlfltr(card):
         ids = [f.integer(j, required=True) for j in range(i + 1, i + 1 + cols.size)]
         table.append(ids)
         i += 8
-    if len(params) != 2 or not rows:
-        raise BulkError(f'expected two nonlinear parameters and a table, got {len(params)} '
-                        f'parameters and {len(rows)} rows', card.source, card.where(9))
+    if not 1 <= len(params) <= 2 or not rows:
+        raise BulkError(f'expected one or two nonlinear parameters and a table, got '
+                        f'{len(params)} parameters and {len(rows)} rows', card.source,
+                        card.where(9))
     return NonlinearTable(setid, f.integer(3, 0), f.integer(5, 0), f.integer(6, 0),
                           f.integer(7, 0), f.integer(8, 0), params, interp, cols,
                           np.array(rows), np.array(table))
+
+
+_SPLINES = 'SPLINE1, SPLINE2, SPLINE3, ATTACH'
+_BODIES = 'bodies: the doublet lattice has lifting surfaces (CAERO7) only'
+_CORRECTIONS = 'aerodynamic corrections are not applied'
+_TRANSONIC = 'transonic aerodynamics (ZTAIC, ZTRAN) are not available'
+#: Cards whose effect the imported model would lack: the importer refuses the deck at the
+#: first of them (one line naming the card and its line).
+NOT_SUPPORTED = {'SPLINE0': _SPLINES, 'BODY7': _BODIES, 'PBODY7': _BODIES,
+                 'CPFACT': _CORRECTIONS, 'WT1AJJ': _CORRECTIONS, 'WT2AJJ': _CORRECTIONS,
+                 'WTUCP': _CORRECTIONS, 'CELLWNG': _TRANSONIC, 'CELLBOX': _TRANSONIC,
+                 'INPCFD': _TRANSONIC}
 
 
 #: An ``INCLUDE`` card: the name, then the file (quoted or not) on the same line.
@@ -403,34 +508,50 @@ def read_deck(path, extra_cards=()):
             aefact[c.integer(1, required=True)] = c.reals(2)
     sets = dict(_set1(c) for c in cards if c.name == 'SET1')
     macros = [_caero7(c, aefact) for c in cards if c.name == 'CAERO7']
-    panlst = {}
-    for c in cards:
-        if c.name == 'PANLST3':
-            panlst[c.integer(1, required=True)] = [c.text(i) for i in range(2, len(c.fields) + 1)
-                                                   if c.raw(i)]
+    panlst = _panel_lists(cards, macros)
     splines, unsupported = [], []
     for c in cards:
-        if c.name in ('SPLINE2', 'SPLINE3'):
+        if c.name in ('SPLINE1', 'SPLINE2', 'SPLINE3'):
             eid = c.integer(1, required=True)
-            setk, setg = (c.integer(3, required=True), c.integer(4, required=True)) \
-                if c.name == 'SPLINE2' else (c.integer(4, required=True),
-                                             c.integer(5, required=True))
+            kf, gf = (3, 4) if c.name == 'SPLINE2' else (4, 5)
+            setk, setg = c.integer(kf, required=True), c.integer(gf, required=True)
             if setk not in panlst:
-                raise BulkError(f'PANLST3 {setk} is not defined', c.source, c.where(3))
+                raise BulkError(f'panel list (PANLST1/2/3) {setk} is not defined', c.source,
+                                c.where(kf))
+            if isinstance(panlst[setk], BulkError):
+                raise panlst[setk]
             if setg not in sets:
-                raise BulkError(f'SET1 {setg} is not defined', c.source, c.where(4))
-            cp = c.integer(7, 0) if c.name == 'SPLINE2' else 0
+                raise BulkError(f'SET1 {setg} is not defined', c.source, c.where(gf))
+            cpf = {'SPLINE1': 3, 'SPLINE2': 7, 'SPLINE3': None}[c.name]
+            cp = c.integer(cpf, 0) if cpf else 0
             if cp not in systems:
-                raise BulkError(f'coordinate system {cp} is not defined', c.source, c.where(7))
-            splines.append(Spline(eid, 'beam' if c.name == 'SPLINE2' else 'rigid',
-                                  panlst[setk], sets[setg], cp))
-        elif c.name in ('SPLINE1', 'ATTACH', 'SPLINE0'):
+                raise BulkError(f'coordinate system {cp} is not defined', c.source,
+                                c.where(cpf))
+            dz = c.real(6, 0.0) if c.name == 'SPLINE1' else 0.0
+            if dz < 0:
+                raise BulkError(f'DZ must be >= 0, got {dz}', c.source, c.where(6))
+            labels, boxes = panlst[setk]
+            kind = {'SPLINE1': 'surface', 'SPLINE2': 'beam', 'SPLINE3': 'rigid'}[c.name]
+            splines.append(Spline(eid, kind, labels, sets[setg], cp, boxes, dz,
+                                  f'{c.name} (line {c.line})'))
+        elif c.name == 'ATTACH':
+            # EID, MODEL, SETK, IDGRID: the boxes move rigidly with one grid
+            eid, setk, gid = (c.integer(i, required=True) for i in (1, 3, 4))
+            if setk not in panlst:
+                raise BulkError(f'panel list (PANLST1/2/3) {setk} is not defined', c.source,
+                                c.where(3))
+            if isinstance(panlst[setk], BulkError):
+                raise panlst[setk]
+            labels, boxes = panlst[setk]
+            splines.append(Spline(eid, 'rigid', labels, [gid], 0, boxes, 0.0,
+                                  f'ATTACH (line {c.line})'))
+        elif c.name in NOT_SUPPORTED:
             unsupported.append(c)
     labels = {m.label for m in macros}
     for s in splines:
         for lab in s.labels:
             if lab not in labels:
-                raise BulkError(f'PANLST3 names {lab!r}, which no CAERO7 defines', path,
+                raise BulkError(f'the panel list names {lab!r}, which no CAERO7 defines', path,
                                 f'SPLINE {s.eid}')
     nl = [c for c in cards if c.name == 'NLFLTR']
     return ZaeroDeck(path, _assigns(executive, path), cards, systems, aefact, sets, macros,

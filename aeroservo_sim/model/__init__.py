@@ -14,6 +14,9 @@ system
     aerodynamics, inputs, outputs): the nonlinear system as data.
 schema
     The model file (YAML plus arrays) read and validated into a :class:`system.Model`.
+overlay
+    A nonlinearity overlay: regions added to an imported linear model by a small file that
+    names it (grid displacements and springs through the imported mode shapes).
 statespace
     The continuous state space of one region at one airspeed.
 discretize

@@ -32,7 +32,7 @@ from ..inputs import limits
 from .discretize import zoh
 from ..inputs.errors import DatabaseError
 from ..inputs.safearrays import npz_array
-from .statespace import aeroelastic_system, force_column, input_names, state_names
+from .statespace import aeroelastic_systems, force_column, input_names, state_names
 
 __all__ = ['SubSystems', 'RuntimeDatabase', 'build_subsystems', 'with_static_load',
            'FORMAT_VERSION']
@@ -85,8 +85,7 @@ class SubSystems:
 def build_subsystems(model, speed, dt):
     """Discretize every region of ``model`` at ``speed`` [m/s] with step ``dt`` [s]."""
     parts = {k: [] for k in _ARRAYS if k != 'Cv'}
-    for r in range(len(model.regions)):
-        s = aeroelastic_system(model, speed, r)
+    for s in aeroelastic_systems(model, speed):          # (the regions' shared terms once)
         Ad, Bd, cd = zoh(s.A, s.B, s.c, dt)
         for key, val in (('A', s.A), ('B', s.B), ('c', s.c), ('Ad', Ad), ('Bd', Bd), ('cd', cd),
                          ('C', s.C), ('D', s.D), ('y0', s.y0)):

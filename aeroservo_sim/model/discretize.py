@@ -9,7 +9,9 @@ G. F. Franklin, J. D. Powell and M. L. Workman, Digital Control of Dynamic Syste
 Addison-Wesley, 1998, sec. 4.3.3 (as in scipy.signal.cont2discrete, method 'zoh').
 """
 import numpy as np
-from scipy.linalg import expm
+
+# scipy is imported where it is used: a plant node whose database is cached needs none of it
+# (importing scipy.linalg costs ~0.5 s of its start; bench/start.py)
 
 __all__ = ['zoh']
 
@@ -45,5 +47,6 @@ def zoh(A, B, c, dt):
     big[:n, :n] = A
     big[:n, n:n + m] = B
     big[:n, n + m] = c
+    from scipy.linalg import expm
     E = expm(big * dt)
     return E[:n, :n].copy(), E[:n, n:n + m].copy(), E[:n, n + m].copy()

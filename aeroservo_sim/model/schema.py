@@ -63,9 +63,11 @@ duplicate keys, at most 16 MB) describes, in SI units:
 ``nominal_region``
     The region that is the linear system without the nonlinearity (flutter sweeps use it).
 ``outputs``
-    ``{name, unit, kind, coefficients}`` with kind ``displacement``, ``velocity``,
+    ``{name, unit, kind, coefficients, label}`` with kind ``displacement``, ``velocity``,
     ``acceleration`` or ``load`` (``coefficients . (K_r xi - offset_r)``: modal superposition
-    of the elastic forces). Default: the displacement of every coordinate.
+    of the elastic forces); ``label`` (optional) is what plots and summaries show (``wing tip
+    vertical acceleration (grid 63)``), ``name`` the machine id of topics and CSV columns.
+    Default: the displacement of every coordinate.
 ``limits``
     ``{coordinate: bound}``: a run whose coordinate exceeds its bound is ``divergent``.
 ``trim`` (optional)
@@ -75,6 +77,15 @@ duplicate keys, at most 16 MB) describes, in SI units:
     ``{name, load_factor, alpha [rad], modal}`` with the trimmed coordinates ``modal``.
 ``gusts`` (optional)
     Named discrete gusts: ``{name, amplitude [m/s], length [m], delay [s], description}``.
+``mode_shapes`` (optional; an imported model)
+    ``{npz, shapes, grids}``: the structural mode shapes at the grids, ``shapes`` an array
+    (6 x number of grids, n) of the ``npz`` file, six rows per grid (T1 T2 T3 R1 R2 R3 in the
+    grid's displacement system, grids in the order of the array ``grids``), one column per
+    coordinate. A nonlinearity overlay (:mod:`aeroservo_sim.model.overlay`) turns grid
+    displacements and springs between them into modal terms with them.
+
+A file with a top-level ``base`` is a nonlinearity overlay, read by
+:func:`aeroservo_sim.model.overlay.overlay_model` into an ordinary multi-region model.
 
 Limits (:mod:`aeroservo_sim.inputs.limits`, each with its reason): at most 500 coordinates, 1000
 regions, 32 lag roots, 1000 reduced frequencies, 64 ``flight.speeds``, airspeeds up to
@@ -100,7 +111,7 @@ __all__ = ['load_model', 'model_from_dict', 'FORMAT_KEYS']
 
 FORMAT_KEYS = {'name', 'description', 'parameters', 'coordinates', 'structure', 'aerodynamics',
                'flight', 'initial', 'inputs', 'nonlinear_parameters', 'scheme', 'regions',
-               'nominal_region', 'outputs', 'limits', 'trim', 'gusts'}
+               'nominal_region', 'outputs', 'limits', 'trim', 'gusts', 'mode_shapes'}
 OUTPUT_KINDS = ('displacement', 'velocity', 'acceleration', 'load')
 
 
@@ -244,6 +255,9 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
     ModelError
         Naming the file and the field, for anything malformed.
     """
+    if isinstance(raw, dict) and 'base' in raw:           # a nonlinearity overlay
+        from .overlay import overlay_model
+        return overlay_model(raw, source, base_dir, model_from_dict)
     r = _Reader(source, {}, base_dir)
     r.mapping(raw, 'top level', required=('coordinates', 'structure'), allowed=FORMAT_KEYS)
     model_name = _model_name(r, raw.get('name', os.path.basename(source)))
@@ -270,6 +284,7 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
     _check_database_size(r, len(names), aero, inputs, outputs, regions)
     trim = _trim(r, raw.get('trim'), names)
     gusts = _gusts(r, raw.get('gusts'))
+    shapes = _mode_shapes(r, raw.get('mode_shapes'), len(names))
     content_hash = _content_hash(raw, aero_bytes + b''.join(
         r.array_bytes[k] for k in sorted(r.array_bytes)))
     return Model(source=source, name=model_name, description=description, parameters=params,
@@ -278,7 +293,26 @@ def model_from_dict(raw, source='<model>', base_dir='.'):
                  nominal_region=nominal, outputs=outputs, limits=bounds, trim=trim,
                  flutter_scan=scan, gusts=gusts, speed=run_speed, initial=initial,
                  content_hash=content_hash, raw=raw, base_dir=base_dir,
-                 reader=model_from_dict)
+                 reader=model_from_dict, mode_shapes=shapes)
+
+
+def _mode_shapes(r, value, n):
+    """``mode_shapes``: ``{npz, shapes, grids}``, the (6 n_grids, n) shapes at the grids and
+    the grid ids (unique whole numbers), or None without the section.
+    """
+    if value is None:
+        return None
+    from .system import ModeShapes
+    r.mapping(value, 'mode_shapes', required=('npz', 'shapes', 'grids'),
+              allowed={'npz', 'shapes', 'grids'})
+    ids = r.array_ref({'npz': value['npz'], 'array': value['grids']}, 'mode_shapes.grids',
+                      None)
+    if ids.ndim != 1 or ids.size == 0 or np.any(ids != np.round(ids)) \
+            or np.unique(ids).size != ids.size:
+        r.fail('mode_shapes.grids', 'expected a vector of unique grid ids (whole numbers)')
+    phi = r.array_ref({'npz': value['npz'], 'array': value['shapes']}, 'mode_shapes.shapes',
+                      (6 * ids.size, n))
+    return ModeShapes([int(g) for g in ids], phi)
 
 
 def _model_name(r, value):
@@ -597,12 +631,13 @@ def _outputs(r, oraw, coords):
     for i, o in enumerate(oraw):
         field_ = f'outputs[{i}]'
         r.mapping(o, field_, required=('name', 'coefficients'),
-                  allowed={'name', 'unit', 'kind', 'coefficients'})
+                  allowed={'name', 'unit', 'kind', 'coefficients', 'label'})
         kind = o.get('kind', 'displacement')
         if kind not in OUTPUT_KINDS:
             r.fail(field_ + '.kind', f'must be one of {list(OUTPUT_KINDS)}, got {kind!r}')
         outs.append(Output(r.text(o['name'], field_ + '.name'), str(o.get('unit', '')), kind,
-                           r.by_coordinate(o['coefficients'], field_ + '.coefficients', names)))
+                           r.by_coordinate(o['coefficients'], field_ + '.coefficients', names),
+                           r.text(o['label'], field_ + '.label') if 'label' in o else ''))
     if len({o.name for o in outs}) != len(outs):
         r.fail('outputs', 'output names must be unique')
     return outs

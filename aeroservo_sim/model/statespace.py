@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ['ContinuousSystem', 'aeroelastic_system', 'state_names', 'input_names',
-           'parameter_rows', 'static_trim', 'force_column']
+__all__ = ['ContinuousSystem', 'aeroelastic_system', 'aeroelastic_systems', 'state_names',
+           'input_names', 'parameter_rows', 'static_trim', 'force_column']
 
 
 @dataclass
@@ -74,9 +74,10 @@ def parameter_rows(model):
     return Cv
 
 
-def _aero_terms(model, speed):
+def _aero_terms(model, speed, form=None):
     """The polynomial terms of Q_hh as forces: ``(q A0, q (b/U) A1, q (b/U)^2 A2, q)``
-    (zeros and None without aerodynamics).
+    (zeros and None without aerodynamics). ``form``: ``model.aero.rational_form()`` if the
+    caller has it.
     """
     n = model.n
     aero = model.aero
@@ -85,8 +86,39 @@ def _aero_terms(model, speed):
         return zero, zero, zero, None
     q = 0.5 * model.density * speed ** 2
     b = aero.reference_length
-    A = aero.rational_form()[0]
+    A = (aero.rational_form() if form is None else form)[0]
     return q * A[0], q * (b / speed) * A[1], q * (b / speed) ** 2 * A[2], q
+
+
+class _SpeedTerms:
+    """What every region's state space at one airspeed shares (:func:`_speed_terms`)."""
+
+    __slots__ = ('Qs', 'Qd', 'Qm', 'q', 'G', 'roots', 'Dlag', 'E_h', 'E_g', 'qD', 'Cv',
+                 'states', 'inputs', 'outputs')
+
+
+def _speed_terms(model, speed):
+    """The terms of :func:`aeroelastic_system` that do not depend on the region, computed
+    once for all the regions of an airspeed (the rational form, the aerodynamic forces, the
+    names and the parameter rows), with the same arithmetic.
+    """
+    n = model.n
+    aero = model.aero
+    t = _SpeedTerms()
+    if aero.rfa is not None:
+        form = aero.rational_form()
+        t.Qs, t.Qd, t.Qm, t.q = _aero_terms(model, speed, form)
+        _, t.G, t.roots, t.Dlag, t.E_h, t.E_g = form
+        t.qD = t.q * t.Dlag if t.roots.size else None
+    else:
+        t.Qs, t.Qd, t.Qm, t.q = _aero_terms(model, speed)
+        t.G, t.roots, t.Dlag, t.E_h, t.E_g = None, np.zeros(0), np.zeros((n, 0)), \
+            np.zeros((0, n)), None
+        t.qD = None
+    t.Cv = parameter_rows(model)
+    t.states, t.inputs = state_names(model), input_names(model)
+    t.outputs = [o.name for o in model.outputs]
+    return t
 
 
 def aeroelastic_system(model, speed, region):
@@ -107,16 +139,29 @@ def aeroelastic_system(model, speed, region):
     if not speed > 0:
         raise ValueError(f'airspeed must be > 0 m/s, got {speed}')
     ridx = model.region_names.index(region) if isinstance(region, str) else int(region)
+    return _region_system(model, speed, ridx, _speed_terms(model, speed))
+
+
+def aeroelastic_systems(model, speed):
+    """:func:`aeroelastic_system` of every region at ``speed`` [m/s], in region order: the
+    same systems, the terms the regions share computed once (their ``Cv`` and name lists are
+    one object, shared).
+    """
+    if not speed > 0:
+        raise ValueError(f'airspeed must be > 0 m/s, got {speed}')
+    terms = _speed_terms(model, speed)
+    return [_region_system(model, speed, r, terms) for r in range(len(model.regions))]
+
+
+def _region_system(model, speed, ridx, terms):
+    """:func:`aeroelastic_system` of region ``ridx`` from the airspeed's shared ``terms``."""
     reg = model.regions[ridx]
     n = model.n
     aero = model.aero
     gust = aero.has_gust
     b = aero.reference_length
-    Qs, Qd, Qm, q = _aero_terms(model, speed)
-    if aero.rfa is not None:
-        _, G, roots, Dlag, E_h, E_g = aero.rational_form()
-    else:
-        roots, Dlag, E_h, E_g = np.zeros(0), np.zeros((n, 0)), np.zeros((0, n)), None
+    Qs, Qd, Qm, q = terms.Qs, terms.Qd, terms.Qm, terms.q
+    G, roots, E_h, E_g = terms.G, terms.roots, terms.E_h, terms.E_g
     na = roots.size
     Mbar = reg.M - Qm
     Bbar = reg.B - Qd
@@ -134,7 +179,7 @@ def aeroelastic_system(model, speed, region):
     acc[:, :n] = -Minv @ Kbar
     acc[:, n:2 * n] = -Minv @ Bbar
     if na:
-        acc[:, 2 * n:] = Minv @ (q * Dlag)
+        acc[:, 2 * n:] = Minv @ terms.qD
     acc_u = np.zeros((n, nu))
     for i, inp in enumerate(model.inputs):
         acc_u[:, i] = Minv @ inp.force
@@ -145,17 +190,17 @@ def aeroelastic_system(model, speed, region):
         acc_u[:, nf + 2] = Minv @ (gq * (b / speed) ** 2 * G[2])
     A[n:2 * n] = acc
     Bm[n:2 * n] = acc_u
-    c[n:2 * n] = Minv @ reg.offset_force
+    acc_c = Minv @ reg.offset_force
+    c[n:2 * n] = acc_c
     # lag states: x_a' = -(U/b) gamma x_a + E_h xi' + E_g w_g' / U
     lags = slice(2 * n, ns)
     A[lags, n:2 * n] = E_h
     A[lags, lags] = np.diag(-roots * speed / b)
     if gust:
         Bm[lags, nf + 1] = E_g / speed
-    C, D, y0 = _outputs(model, reg, acc, acc_u, Minv @ reg.offset_force, ns, nu)
-    return ContinuousSystem(A, Bm, c, C, D, y0, parameter_rows(model), state_names(model),
-                            input_names(model), [o.name for o in model.outputs], float(speed),
-                            reg.name)
+    C, D, y0 = _outputs(model, reg, acc, acc_u, acc_c, ns, nu)
+    return ContinuousSystem(A, Bm, c, C, D, y0, terms.Cv, terms.states, terms.inputs,
+                            terms.outputs, float(speed), reg.name)
 
 
 def _outputs(model, reg, acc, acc_u, acc_c, ns, nu):

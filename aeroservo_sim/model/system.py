@@ -17,7 +17,7 @@ import numpy as np
 from ..inputs.errors import ModelError
 
 __all__ = ['Model', 'Coordinate', 'NonlinearParameter', 'Region', 'Output', 'InputChannel',
-           'Aerodynamics']
+           'Aerodynamics', 'ModeShapes', 'COMPONENTS']
 
 
 @dataclass
@@ -111,12 +111,25 @@ class Output:
     kind : {'displacement', 'velocity', 'acceleration', 'load'}
         q is xi, xi', xi'' or the elastic force K_r xi - offset_r of the current region.
     coefficients : ndarray, shape (n,)
+    label : str
+        What a person reads (``wing tip vertical acceleration (grid 63)``): the model
+        file's ``label``, else the name. ``name`` stays the machine id (topics, CSV
+        columns, JSON keys).
     """
 
     name: str
     unit: str
     kind: str
     coefficients: np.ndarray
+    label: str = ''
+
+    def __post_init__(self):
+        self.label = self.label or self.name
+
+    @property
+    def title(self):
+        """``label [unit]``: the axis label of a plot."""
+        return f'{self.label} [{self.unit}]' if self.unit else self.label
 
 
 @dataclass
@@ -240,6 +253,34 @@ class Aerodynamics:
         return out
 
 
+#: The six components of a grid, in the order of a ``mode_shapes`` array's rows.
+COMPONENTS = ('T1', 'T2', 'T3', 'R1', 'R2', 'R3')
+
+
+@dataclass
+class ModeShapes:
+    """The structural mode shapes at the grids of an imported model (``mode_shapes``).
+
+    Attributes
+    ----------
+    grids : list of int
+        Grid ids, in the order of the rows.
+    phi : ndarray, shape (6 * len(grids), n)
+        Six rows per grid (T1 T2 T3 R1 R2 R3, :data:`COMPONENTS`, in the grid's displacement
+        system), one column per coordinate: the physical displacement is ``phi @ xi``.
+    """
+
+    grids: list
+    phi: np.ndarray
+
+    def row(self, grid, component):
+        """The row of ``grid``'s component (1 to 6, or ``'T1'`` ... ``'R3'``); KeyError for
+        a grid that is not there.
+        """
+        c = COMPONENTS.index(component) + 1 if isinstance(component, str) else component
+        return self.phi[6 * self.grids.index(grid) + c - 1]
+
+
 @dataclass
 class Model:
     """A parsed, validated model. Build with :func:`aeroservo_sim.model.schema.load_model`.
@@ -285,6 +326,8 @@ class Model:
         ``reader(raw, source, base_dir)`` that read this model
         (:func:`aeroservo_sim.model.schema.model_from_dict`); :meth:`with_parameters` reads
         the changed file with it.
+    mode_shapes : ModeShapes or None
+        The mode shapes at the grids (an imported model's ``mode_shapes``).
     """
 
     source: str
@@ -311,6 +354,7 @@ class Model:
     flutter_scan: np.ndarray = None
     base_dir: str = '.'
     reader: object = field(repr=False, compare=False, default=None)
+    mode_shapes: ModeShapes = field(repr=False, default=None)
 
     @property
     def n(self):

@@ -71,25 +71,47 @@ class BackgroundNode:
         self.close()
 
 
-def call_service(client, request, timeout, resend=None):
+#: How often :func:`wait_for_service` looks for the server [s] (rclpy's own
+#: ``Client.wait_for_service`` sleeps 0.25 s between looks: ros2/rclpy#58).
+SERVICE_POLL_S = 0.01
+
+
+def wait_for_service(client, timeout, poll=SERVICE_POLL_S):
+    """``client.wait_for_service(timeout)`` looking every ``poll`` s instead of every 0.25 s
+    (a quarter of a second on the start of every run); True once the server is ready.
+    """
+    t_end = time.monotonic() + timeout
+    context = getattr(client, 'context', None)
+    while not client.service_is_ready():
+        if time.monotonic() >= t_end or (context is not None and not context.ok()):
+            return client.service_is_ready()
+        time.sleep(poll)
+    return True
+
+
+def call_service(client, request, timeout, resend=None, done=None):
     """Call a service from a program whose node spins in the background; the response, or
     None when none came within ``timeout`` [s] (the service unavailable, or no answer).
 
     ``resend`` [s]: send the request again after so long without an answer (idempotent
     services only). A service is "available" to a client as soon as the client sees it,
     possibly before the server has matched the client's response reader, and rmw_fastrtps
-    drops an answer it cannot deliver within 100 ms (seen under load).
+    drops an answer it cannot deliver within 100 ms (seen under load). ``done``: a callable
+    that tells the request took effect without its answer (the server's status says so):
+    then nothing is sent again, and the call returns True once no answer came in ``resend``.
     """
     t_end = time.monotonic() + timeout
-    if not client.wait_for_service(timeout_sec=timeout):
+    if not wait_for_service(client, timeout):
         return None
-    done = threading.Event()
+    answer = threading.Event()
     answered = []
     while True:
         future = client.call_async(request)
-        future.add_done_callback(lambda f: (answered.append(f), done.set()))
+        future.add_done_callback(lambda f: (answered.append(f), answer.set()))
         left = t_end - time.monotonic()
-        if done.wait(max(0.0, min(left, resend or left))):
+        if answer.wait(max(0.0, min(left, resend or left))):
             return answered[0].result()
         if time.monotonic() >= t_end:
             return None
+        if done is not None and done():
+            return True

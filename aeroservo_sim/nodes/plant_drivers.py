@@ -217,6 +217,8 @@ class LockstepDriver(Driver):
     def __init__(self, node, core, out):
         super().__init__(node, core, out)
         self.protocol = node.protocol
+        self.waits = node.reader_wait
+        self.awaited = tuple(n for n in self.cfg.wait_for_readers if n)
         self._start_timer = None
 
     def create_timers(self, clock, own):
@@ -239,10 +241,32 @@ class LockstepDriver(Driver):
             self.request()
 
     def request(self):
-        """Publish the sensors of this step: the request for its command."""
+        """Publish the sensors of this step: the request for its command (after the wait
+        for the recorded readers that is due, :class:`~aeroservo_sim.runtime.lockstep.ReaderWait`).
+        """
+        if self.waits.due(self.sim.k):
+            self.wait_for_readers()
         self.out.outputs()
         self.sent = self.sim.k
         self.protocol.requested(time.perf_counter())
+
+    def wait_for_readers(self):
+        """Wait (at most ``reader_ack_timeout``) until every reliable reader has acknowledged
+        every step published, if a reader of a ``wait_for_readers`` node is matched; a wait
+        that runs out is said once and the plant waits no more (``reader_waits`` in the
+        status counts both).
+        """
+        k = self.sim.k
+        readers = self.out.readers_of_nodes(self.awaited) if self.awaited else []
+        if not readers:
+            self.waits.skipped(k)
+            return
+        t0 = time.perf_counter()
+        late = self.out.wait_for_acks(t0 + self.waits.timeout)
+        warning = self.waits.waited(k, time.perf_counter() - t0, not late, readers)
+        if warning:
+            self.node.get_logger().error(f'{warning} (not acknowledged on {", ".join(late)})')
+            self.node.publish_status()
 
     @ends_quietly
     def _watchdog(self):

@@ -14,7 +14,9 @@ Modes (parameter ``mode``, fixed at start):
     Each step waits for the controller's command for that step: the plant publishes the
     sensors of step k, the controller answers, the plant steps
     (:mod:`aeroservo_sim.runtime.lockstep`). Deterministic, as fast as the loop allows, and on
-    sim time (``/clock`` is published).
+    sim time (``/clock`` is published). While a reader of a ``wait_for_readers`` node (the
+    recorder) is matched, every ``reader_ack_window`` steps the plant waits for its reliable
+    readers' acknowledgements (at most ``reader_ack_timeout``): a lossless recording.
 ``freerun``
     No controller; steps as fast as possible (in batches), publishing every step and ``/clock``.
 
@@ -142,6 +144,8 @@ class PlantNode(LifecycleNode):
             cfg.command_timeout, cfg.resend_timeout, cfg.timeout_policy,
             best_effort=cfg.lockstep_reliability == 'best_effort',
             max_timeouts=cfg.max_timeouts)
+        # lockstep with a recorder: the waits that keep its recording lossless (ReaderWait)
+        self.reader_wait = ls.ReaderWait(cfg.reader_ack_window, cfg.reader_ack_timeout)
         # commands in the layout the controller node writes them (others are read as well)
         self._cmd_reader = ArrayReader(','.join(i.name for i in core.model.inputs), core.nc,
                                        core.run_id)
@@ -233,7 +237,10 @@ class PlantNode(LifecycleNode):
         """The plant_status JSON object (``window``: the report that ends a window of the
         command-age statistics).
         """
-        return self.core.status(self.protocol.counters(), window)
+        extra = self.protocol.counters()
+        if self.lockstep:
+            extra['reader_waits'] = self.reader_wait.counters()
+        return self.core.status(extra, window)
 
     @ends_quietly
     def publish_status(self):

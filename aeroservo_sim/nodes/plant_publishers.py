@@ -109,16 +109,17 @@ class PlantPublishers:
         if self.pub_clock is not None and self._clock_readers():
             self.pub_clock.publish(encode_clock(sim.t))
         y = self.core.outputs()
-        # tagged in lockstep (the protocol) and realtime (the command's age)
-        self._sensors_raw = raw = self._enc_sensors.encode(
-            y.tolist(), sim.k if self._tag_steps else None)
+        # tagged in lockstep (the protocol) and realtime (the command's age); the parameters
+        # and the state too, so that a recorder counts the steps it missed of each
+        tag = sim.k if self._tag_steps else None
+        self._sensors_raw = raw = self._enc_sensors.encode(y.tolist(), tag)
         self._sensors_handle.publish_raw(raw)
         if self._params_readers():
-            self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist()))
+            self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist(), tag))
         if self._region_readers():
             self.pub_region.publish(encode_int32(int(sim.region)))
         if self.pub_state is not None and self._state_readers():
-            self.pub_state.publish(self._enc_state.encode(sim.x.tolist()))
+            self.pub_state.publish(self._enc_state.encode(sim.x.tolist(), tag))
         if self._named is not None:
             self._publish_named(y)
 
@@ -190,6 +191,31 @@ class PlantPublishers:
         if len(commands) > 1:
             out += [f'{_node_of(e)}: {command_topic}' for e in commands]
         return sorted(set(out))
+
+    def readers_of_nodes(self, names):
+        """The nodes among ``names`` with a reader of the sensors topic (``['/ns/name']``)."""
+        found = []
+        for e in self.node.get_subscriptions_info_by_topic(self.pub_sensors.topic_name):
+            if e.node_name in names:
+                found.append(_node_of(e))
+        return found
+
+    def wait_for_acks(self, deadline):
+        """Wait until every reliable reader of the per-step writers (``/clock``, sensors,
+        parameters, region, state) has acknowledged all they hold, or the wall time
+        ``deadline`` (``time.perf_counter()``) passes; best-effort readers are not waited
+        for (DDS keeps no acknowledgements of theirs). Returns the topics not acknowledged
+        in time (``[]``: all were).
+        """
+        late = []
+        for pub in (self.pub_clock, self.pub_sensors, self.pub_params, self.pub_region,
+                    self.pub_state):
+            if pub is None or pub.get_subscription_count() == 0:
+                continue
+            remaining = max(deadline - time.perf_counter(), 0.0)
+            if not pub.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
+                late.append(pub.topic_name)
+        return late
 
     def flush(self, deadline):
         """Let every reliable reader acknowledge what we published before the process ends.

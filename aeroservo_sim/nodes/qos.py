@@ -46,7 +46,15 @@ COMMAND = QoSProfile(
 # last LOCKSTEP_HISTORY samples (a few hundred kB at most), so a recorder that stalls for a
 # moment (a chunk written, a busy CPU) catches up instead of losing the steps that a depth-1
 # writer would have overwritten before they were acknowledged (seen: 1.5 % of a 10 s
-# strut-braced-wing run lost in 14-71 ms gaps). A keep-last history never blocks the writer.
+# strut-braced-wing run lost in 14-71 ms gaps). A keep-last history never blocks the writer,
+# so the history alone only narrows the window (seen: 9222 of 10001 steps of a loaded 10 s
+# run): the lossless guarantee is the plant's. While a reader of a node in its
+# wait_for_readers (the recorder) is matched, it waits every reader_ack_window (400) steps for
+# every reliable reader's acknowledgements (Publisher.wait_for_all_acked; best-effort readers
+# are not waited for), so no writer holds more than 400 unacknowledged steps and none leaves
+# the history unread; the recorder's lockstep readers keep all, so what they acknowledged stays
+# until it is written (runtime.lockstep.ReaderWait; docs/user/recording.md). Each wait is
+# bounded (reader_ack_timeout): a dead recorder is given up on, counted and said.
 # BEST_EFFORT (plant parameter lockstep_reliability: best_effort) skips the acknowledgement
 # traffic: 1.4-1.7x the round trips/s of reliable when plant and controller share a CPU
 # (bench/ros_plant.py), no gain when they do not. A lost message is recovered by the plant's
@@ -69,7 +77,9 @@ LOCKSTEP = LOCKSTEP_RELIABLE
 
 # Freerun outputs for a recorder: every step is published as fast as the plant steps; RELIABLE
 # with a deep keep-last history rides out recorder stalls of ~100 steps without ever blocking
-# the plant (drops beyond that show up as gaps in the step counter).
+# the plant (drops beyond that show up as gaps in the step counter; the freerun plant does not
+# wait for its recorder as the lockstep one does). Realtime (MEASUREMENT): never waits either;
+# the recorder counts the steps it missed per topic (runtime.recording.StepLedger).
 STREAM = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     history=HistoryPolicy.KEEP_LAST, depth=100,
@@ -110,10 +120,11 @@ CLOCK = QoSProfile(
     durability=DurabilityPolicy.VOLATILE)
 
 # The plant's /clock writer: RELIABLE with the lockstep history, which every CLOCK reader
-# still matches (a best-effort reader takes what it gets, without acknowledgements), while the
-# recorder reads it reliably (CLOCK_RECORD) and so stamps every step with its own sim time:
-# with a best-effort /clock a recorder that lagged stamped several steps alike (seen: 2.4 %
-# of the ticks of a loaded 10 s lockstep run).
+# still matches (a best-effort reader takes what it gets, without acknowledgements, and is not
+# waited for), while the recorder reads it reliably (CLOCK_RECORD) and so stamps every step
+# with its own sim time: with a best-effort /clock a recorder that lagged stamped several steps
+# alike (seen: 2.4 % of the ticks of a loaded 10 s lockstep run). In lockstep it is one of the
+# writers whose acknowledgements the plant waits for (see LOCKSTEP_RELIABLE).
 CLOCK_WRITER = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     history=HistoryPolicy.KEEP_LAST, depth=LOCKSTEP_HISTORY,

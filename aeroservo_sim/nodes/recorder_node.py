@@ -18,8 +18,12 @@ QoS
     Reliability and durability of the plant's profile for the ``mode`` (``qos.for_mode``,
     ``qos.METADATA``, ``qos.STATUS``, ``qos.CLOCK``, ``qos.COMMAND``), with a deep keep-last
     reader history (``history_depth``): the depth is not part of QoS matching, and a deep
-    reader queue rides out recorder stalls without losing samples.  ``plant_info`` is
-    transient-local, so the latched description is recorded even if the recorder starts late.
+    reader queue rides out recorder stalls without losing samples.  In lockstep the per-step
+    readers keep all: a sample they acknowledged stays until it is written, and the plant
+    waits for those acknowledgements every ``reader_ack_window`` steps, so a lockstep
+    recording is lossless whatever the load (``runtime.lockstep.ReaderWait``).
+    ``plant_info`` is transient-local, so the latched description is recorded even if the
+    recorder starts late.
 Metadata
     ``custom_data`` of the rosbag2 metadata (``metadata.yaml``, and the mcap file's ``rosbag2``
     metadata record) carries ``aeroservo_sim.model_hash``, ``aeroservo_sim.controller`` and
@@ -27,7 +31,11 @@ Metadata
     gives the controller's spec, options and file hash, and the gust schedule),
     ``aeroservo_sim.run_parameters``
     (JSON), ``aeroservo_sim.plant_info`` (JSON), ``aeroservo_sim.mode``,
-    ``aeroservo_sim.time_source`` and ``aeroservo_sim.recorder`` (JSON: per-topic counts).
+    ``aeroservo_sim.time_source`` and ``aeroservo_sim.recorder`` (JSON: per-topic counts,
+    and ``steps``: the steps recorded and missed of each per-step topic,
+    :class:`~aeroservo_sim.runtime.recording.StepLedger`), with the verdict apart in
+    ``aeroservo_sim.missed_steps`` (JSON, per topic) and ``aeroservo_sim.complete``
+    (``true`` only if no topic missed a step).
     The same information is also in the bag as messages: the latched ``plant_info`` and a
     ``run_parameters`` std_msgs/String (JSON) written when the bag is opened.
 Shutdown
@@ -58,7 +66,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 
 from ..inputs.errors import InputError
 from ..runtime.parameters import RECORDER
-from ..runtime.recording import RecorderConfig
+from ..runtime.recording import RecorderConfig, StepLedger
 from ..runtime.cdr import decode_array, run_dimension
 from ..runtime.runs import Admission, RunFilter
 from ..vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR as SIDECAR, STORAGES
@@ -148,8 +156,16 @@ def _bag_qos(profile):
                bool(profile.avoid_ros_namespace_conventions))
 
 
-def _deep(profile, depth):
-    """The same profile with a keep-last history of ``depth`` (compatible with the original)."""
+def _deep(profile, depth, keep_all=False):
+    """The same profile with a keep-last history of ``depth`` (compatible with the original),
+    or with ``keep_all`` a keep-all one.
+    """
+    if keep_all:
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                          reliability=profile.reliability, durability=profile.durability,
+                          deadline=profile.deadline, lifespan=profile.lifespan,
+                          liveliness=profile.liveliness,
+                          liveliness_lease_duration=profile.liveliness_lease_duration)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=profile.reliability, durability=profile.durability,
                       deadline=profile.deadline, lifespan=profile.lifespan,
@@ -176,6 +192,11 @@ def _recorded_topics(cfg):
                      ('schedule_topic', String, qos.METADATA)]
 
 
+#: The per-step topics whose steps a recording accounts for (runtime.recording.StepLedger).
+LEDGER_KINDS = {'clock_topic': 'clock', 'sensors_topic': 'tagged', 'parameters_topic': 'tagged',
+                'state_topic': 'tagged', 'region_topic': 'counted', 'command_topic': 'command'}
+
+
 class RecorderNode(Node):
     """Subscribes to the plant graph's topics and writes every message into a rosbag2."""
 
@@ -195,6 +216,8 @@ class RecorderNode(Node):
         self._admission = Admission(cfg.run_id, bool(cfg.run_id))
         self._run_dim = run_dimension(cfg.run_id)
         topics = _recorded_topics(cfg)
+        self.ledger = StepLedger({self._resolve(cfg.topics[key]): LEDGER_KINDS[key]
+                                  for key, _, _ in topics if key in LEDGER_KINDS})
         self._open_bag(topics)
         # -- subscriptions (raw CDR bytes straight into the writer) and recorder_status -----
         self._required = self._subscribe(topics)
@@ -245,40 +268,56 @@ class RecorderNode(Node):
         be matched before recording (the plant's per-step topics).
         """
         write, now, required = self.writer.write, time.time_ns, []
+        self._ledger_subs = []
         for key, msg_type, profile in topics:
             name = self._resolve(self.cfg.topics[key])
             conn = self.connections[name]
+            counted = self.ledger.message if key in LEDGER_KINDS else None
             if key == 'clock_topic':
                 callback = self._clock_callback(conn)
             elif key == 'info_topic':
                 callback = self._info_callback(conn)
             elif msg_type is Float64MultiArray:
-                callback = self._writer_callback(conn, write, now, self._array_of_run)
-            elif key in ('status_topic', 'schedule_topic'):
+                callback = self._writer_callback(conn, write, now, self._array_of_run, counted)
+            elif key == 'status_topic':
+                callback = self._writer_callback(conn, write, now, self._status_of_run)
+            elif key == 'schedule_topic':
                 callback = self._writer_callback(conn, write, now, self._json_of_run)
             else:       # region (Int32): nothing in the message says its run
-                callback = self._writer_callback(conn, write, now)
+                callback = self._writer_callback(conn, write, now, None, counted)
+            # lockstep: the per-step readers keep all (an acknowledged sample is one the
+            # history holds until it is written; a full history acknowledges nothing more,
+            # and the plant waits: nodes.qos, LOCKSTEP_RELIABLE)
+            keep_all = self.cfg.mode == 'lockstep' and key in LEDGER_KINDS
             sub = self.create_subscription(msg_type, name, callback,
-                                           _deep(profile, self.cfg.history_depth), raw=True)
+                                           _deep(profile, self.cfg.history_depth, keep_all),
+                                           raw=True)
             if key in ('sensors_topic', 'parameters_topic', 'region_topic', 'clock_topic'):
                 required.append((name, sub))
+            if key in LEDGER_KINDS:
+                self._ledger_subs.append((name, sub))
         return required
 
     def _resolve(self, topic):
         return self.resolve_topic_name(topic)
 
-    def _writer_callback(self, conn, write, now, of_run=None):
+    def _writer_callback(self, conn, write, now, of_run=None, counted=None):
         """Write the raw message, stamped with sim time (the latest /clock) or the system clock;
-        with ``of_run``, only a message that ``of_run(topic, data)`` says is the run's.
+        with ``of_run``, only a message that ``of_run(topic, data)`` says is the run's; with
+        ``counted``, ``counted(topic, data)`` accounts for its step (the ledger).
         """
         topic, sim_time = conn.topic, self.cfg.sim_time
         if of_run is None:
             def on_message(data):
                 write(conn, self.stamp if sim_time else now(), data)
+                if counted is not None:
+                    counted(topic, data)
         else:
             def on_message(data):
                 if of_run(topic, data):
                     write(conn, self.stamp if sim_time else now(), data)
+                    if counted is not None:
+                        counted(topic, data)
         return on_message
 
     def _array_of_run(self, topic, data):
@@ -315,8 +354,23 @@ class RecorderNode(Node):
             run_id = None
         return self._admission.accept(topic, run_id)
 
+    def _status_of_run(self, topic, data):
+        """A plant status of this run (:meth:`_json_of_run`); its ``steps`` tell the ledger
+        how far the run has gone.
+        """
+        try:
+            status = json.loads(deserialize_message(data, String).data)
+        except (ValueError, TypeError, AttributeError):
+            status = None
+        if not isinstance(status, dict):
+            return self._json_of_run(topic, data)
+        if self._follow() and not self._admission.accept(topic, status.get('run_id') or None):
+            return False
+        self.ledger.plant_status(status.get('steps'))
+        return True
+
     def _clock_callback(self, conn):
-        write = self.writer.write
+        write, ledger, topic = self.writer.write, self.ledger, conn.topic
         unpack_le = struct.Struct('<iI').unpack_from
         unpack_be = struct.Struct('>iI').unpack_from
 
@@ -326,6 +380,7 @@ class RecorderNode(Node):
             sec, nsec = (unpack_le if data[1] & 1 else unpack_be)(data, 4)
             self.stamp = sec * 1_000_000_000 + nsec
             write(conn, self.stamp, data)
+            ledger.clock(topic, self.stamp)
         return on_clock
 
     def _info_callback(self, conn):
@@ -345,6 +400,8 @@ class RecorderNode(Node):
                 return
             self.writer.write(conn, self.stamp if self.cfg.sim_time else time.time_ns(), data)
             self.plant_info = info
+            if isinstance(info.get('dt'), (int, float)) and info['dt'] > 0:
+                self.ledger.dt_ns = info['dt'] * 1e9      # /clock stamps -> steps
             self._write_custom()
             self.get_logger().info(f'plant_info: model {self.plant_info.get("model")!r}, '
                                    f'hash {self.plant_info.get("model_hash")}')
@@ -354,6 +411,7 @@ class RecorderNode(Node):
         """'recording' once the plant's per-step publishers are matched and plant_info is in
         (plus 0.2 s: matching completes on the two sides at different moments).
         """
+        self._note_publishers()
         matched = all(sub.get_publisher_count() > 0 for _, sub in self._required)
         if not (matched and self.plant_info is not None):
             self._ready_since = None
@@ -368,15 +426,26 @@ class RecorderNode(Node):
             self._publish_status()
 
     def status(self):
-        """The recorder's state, output and per-topic counts (the recorder_status JSON)."""
+        """The recorder's state, output and per-topic counts (the recorder_status JSON), and
+        the account of the steps recorded and missed so far (``steps``:
+        :meth:`~aeroservo_sim.runtime.recording.StepLedger.report`).
+        """
         return {'state': self.state, 'run_id': self.cfg.run_id or None,
                 'output': self.cfg.output, 'storage': self.cfg.storage,
                 'mode': self.cfg.mode, 'sim_time_ns': self.stamp,
                 'matched': {name: sub.get_publisher_count() for name, sub in self._required},
-                'counts': self.counts(), 'kept_out': self._admission.report()}
+                'counts': self.counts(), 'kept_out': self._admission.report(),
+                'steps': self.ledger.report()}
+
+    def _note_publishers(self):
+        """The ledger's topics with a publisher matched now (expected in the account)."""
+        for name, sub in self._ledger_subs:
+            if name not in self.ledger.published and sub.get_publisher_count() > 0:
+                self.ledger.published.add(name)
 
     def _publish_status(self):
         if not self._closed:
+            self._note_publishers()
             self.pub_status.publish(String(data=json.dumps(self.status())))
 
     def _write_custom(self):
@@ -429,9 +498,14 @@ class RecorderNode(Node):
             return
         self._closed = True
         counts = self.counts()
+        steps = self.ledger.report()
         self.writer.set_custom_data(CUSTOM_PREFIX + 'recorder', json.dumps(
             {'counts': counts, 'closed_wall_time': time.time(),
-             'kept_out': self._admission.report()}))
+             'kept_out': self._admission.report(), 'steps': steps}))
+        # the verdict on its own, where a reader of metadata.yaml looks first
+        self.writer.set_custom_data(CUSTOM_PREFIX + 'missed_steps', json.dumps(steps['missed']))
+        self.writer.set_custom_data(CUSTOM_PREFIX + 'complete',
+                                    'true' if steps['complete'] else 'false')
         t0 = time.perf_counter()
         self.writer.close()
         # print, not the ROS logger: the context is shut down by now (no /rosout)
@@ -439,7 +513,12 @@ class RecorderNode(Node):
               f'{self.cfg.output}, {sum(counts.values())} messages ('
               + ', '.join(f'{k} {v}' for k, v in counts.items() if v) + ')'
               + (f'; kept out {self._admission.total} of other runs' if self._admission.total
-                 else ''),
+                 else '')
+              + ('; complete: every step of every per-step topic' if steps['complete'] else
+                 '; no step recorded' if steps['last_step'] is None else
+                 '; INCOMPLETE, steps missed: ' + ', '.join(
+                     f'{k} {v} of {steps["expected"][k]}' for k, v in steps['missed'].items()
+                     if v)),
               file=sys.stderr, flush=True)
 
     def destroy_node(self):

@@ -14,6 +14,7 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 
 from ..inputs.errors import InputError
+from ..runtime import startup
 from ..runtime.timing import freeze_heap
 from . import compat
 
@@ -125,11 +126,13 @@ def _tear_down(nodes, limit=None):
     watchdog = threading.Timer(limit, expire)
     watchdog.daemon = True
     watchdog.start()
+    startup.mark('node', 'teardown')
     try:
         for node in nodes:
             node.destroy_node()
     finally:
         watchdog.cancel()
+        startup.mark('node', 'torn down')
 
 
 def _name_of(node):
@@ -171,6 +174,7 @@ def _spin_nodes(nodes, executor):
         if context.ok():
             raise
     finally:
+        startup.mark('node', 'spin ended')
         # Detach the nodes first: the EventsExecutor then clears the callbacks it set on
         # their DDS entities while those still exist. Destroying entities whose callbacks are
         # still armed races with late DDS events (a peer that died a moment ago) and can
@@ -180,7 +184,14 @@ def _spin_nodes(nodes, executor):
                 executor.remove_node(node)
             except Exception:  # noqa: BLE001 - already gone, or the context is down
                 pass
-        executor.shutdown()
+        try:
+            executor.shutdown()
+        except Exception as exc:  # noqa: BLE001 - the spin has ended; the node's work is done
+            # (an executor that fails to clear a callback of an entity a late peer touched
+            # must not turn a finished run into a failed one: the teardown watchdog still
+            # bounds what follows; tested after a burst of parameter calls)
+            print(f'[{_name_of(nodes[0])}] executor shutdown: {exc!r} (ignored)',
+                  file=sys.stderr, flush=True)
 
 
 def ends_quietly(callback):
@@ -208,9 +219,13 @@ def run_node(node_class, args=None):
     setting ``exit_code`` and shutting its context down (never by raising in a callback).
     """
     made = []
+    who = node_class.__name__
+    startup.mark(who, 'imported')
 
     def factory():
+        startup.mark(who, 'rclpy initialized')
         made.append(node_class())
+        startup.mark(who, 'node made')
         try:
             freeze_heap()
         except KeyboardInterrupt:
@@ -224,4 +239,5 @@ def run_node(node_class, args=None):
     except InputError as exc:
         print(f'{node_class.__name__}: error: {exc}', file=sys.stderr)
         sys.exit(2)
+    startup.mark(who, 'exiting')
     sys.exit(getattr(made[0], 'exit_code', 0) if made else 0)

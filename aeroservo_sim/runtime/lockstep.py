@@ -30,8 +30,8 @@ the I/O; this class owns the decisions and the counters ``resends``, ``timeouts`
 ``duplicates``.
 """
 
-__all__ = ['LockstepProtocol', 'NOTHING', 'REQUEST', 'RESEND', 'HOLD', 'STOP', 'ACCEPT',
-           'DUPLICATE']
+__all__ = ['LockstepProtocol', 'ReaderWait', 'NOTHING', 'REQUEST', 'RESEND', 'HOLD', 'STOP',
+           'ACCEPT', 'DUPLICATE']
 
 #: Actions of :meth:`LockstepProtocol.tick`.
 NOTHING, REQUEST, RESEND, HOLD, STOP = 'nothing', 'request', 'resend', 'hold', 'stop'
@@ -149,3 +149,78 @@ class LockstepProtocol:
         """``resends``, ``timeouts``, ``duplicates`` (for the plant status)."""
         return {'resends': self.resends, 'timeouts': self.timeouts,
                 'duplicates': self.duplicates}
+
+
+class ReaderWait:
+    """When a lockstep plant waits for its recorded readers' acknowledgements.
+
+    The lockstep writers keep the last ``qos.LOCKSTEP_HISTORY`` samples (keep-last: they never
+    block); a reliable reader that falls further behind than that loses steps. So, while a
+    reader to be waited for is matched (``aeroservo-sim run --record`` waits for its
+    ``recorder_node``), the plant waits before the request of every ``window``-th step until
+    every reliable reader has acknowledged everything published so far: no writer ever holds
+    more than ``window`` unacknowledged steps (plus resends), well within its history, so no
+    sample leaves the history before a reader has it.
+
+    A wait is bounded by ``timeout``: a reader that acknowledges nothing for that long (a
+    recorder killed or stopped) is given up on: counted, said, and not waited for again in
+    this run; the recording may then miss steps (the recorder's metadata count them).
+
+    Parameters
+    ----------
+    window : int
+        Steps between waits (> 0).
+    timeout : float
+        Wall time [s] a wait lasts at most (> 0).
+    """
+
+    def __init__(self, window, timeout):
+        if int(window) < 1 or not float(timeout) > 0:
+            raise ValueError(f'reader_ack_window must be >= 1 and reader_ack_timeout > 0, got '
+                             f'{window!r} and {timeout!r}')
+        self.window, self.timeout = int(window), float(timeout)
+        self.last = None            # the step of the last wait (or of the start)
+        self.waits = 0              # waits made
+        self.wait_s = 0.0           # their total wall time [s]
+        self.longest_s = 0.0
+        self.timeouts = 0           # waits that ran out
+        self.given_up_at = None     # the step from which the plant no longer waits
+        self.readers = []           # the awaited readers last seen (node names)
+
+    def due(self, k):
+        """True when the request of step ``k`` should first wait for the acknowledgements."""
+        if self.given_up_at is not None:
+            return False
+        if self.last is None or k < self.last:      # the first request, or a reset
+            self.last = k
+            return False
+        return k - self.last >= self.window
+
+    def waited(self, k, seconds, acknowledged, readers=()):
+        """Report a wait at step ``k`` that took ``seconds``: ``acknowledged`` false if it ran
+        out (then the plant gives up waiting); ``readers``: the awaited readers matched.
+        Returns the text of a warning to log, or None.
+        """
+        self.last = k
+        self.waits += 1
+        self.wait_s += seconds
+        self.longest_s = max(self.longest_s, seconds)
+        self.readers = sorted(readers)
+        if acknowledged:
+            return None
+        self.timeouts += 1
+        self.given_up_at = k
+        return (f'lockstep: the readers {", ".join(self.readers) or "(none named)"} did not '
+                f'acknowledge steps up to {k} within {self.timeout:g} s (reader_ack_timeout): '
+                'the plant goes on without waiting for them; the recording may miss steps')
+
+    def skipped(self, k):
+        """Step ``k`` was due but no awaited reader is matched: nothing to wait for."""
+        self.last = k
+
+    def counters(self):
+        """The plant status's ``reader_waits`` object."""
+        return {'waits': self.waits, 'wait_s': round(self.wait_s, 6),
+                'longest_s': round(self.longest_s, 6), 'timeouts': self.timeouts,
+                'given_up_at': self.given_up_at, 'readers': self.readers,
+                'window': self.window}

@@ -142,6 +142,16 @@ PLANT = [
     ParameterSpec('lockstep_reliability', 'reliable', 'lockstep QoS of sensors, parameters, '
                   'region, state and command: reliable | best_effort (faster; losses '
                   'recovered by tagged resends)', read_only=True, choices=RELIABILITIES),
+    ParameterSpec('wait_for_readers', ['recorder_node'], 'lockstep: while a reader of these '
+                  'nodes is matched to the sensors, wait for every reliable reader to '
+                  "acknowledge each reader_ack_window steps (a lossless recording); ['']: never",
+                  read_only=True),
+    ParameterSpec('reader_ack_window', 400, 'lockstep: steps between the waits for the readers '
+                  '(well below the writers\' history of 1000)', read_only=True, integer=True,
+                  range=(1, 900)),
+    ParameterSpec('reader_ack_timeout', 10.0, 'lockstep: longest wait for the readers; one that '
+                  'runs out gives up waiting for the rest of the run (counted) [s]',
+                  read_only=True, range=(0.001, 3600.0)),
     ParameterSpec('resend_timeout', 0.02, 'lockstep, best_effort: resend the step-tagged '
                   'sensors after this wall time without an answer (to a controller that tags '
                   'its commands) [s]', range=(0.001, 3600.0)),
@@ -149,6 +159,9 @@ PLANT = [
                   'replaced by safe_command; 0: never', range=(0.0, 3600.0)),
     ParameterSpec('safe_command', [0.0], 'command used when commands are stale (one per '
                   'input)'),
+    ParameterSpec('command_limit', 0.0, "the controller's command limit |u| <= limit, for "
+                  "the time at the limit in the run's command statistics (0: none known)",
+                  range=(0.0, 1e9), read_only=True),
     ParameterSpec('start_paused', False, 'wait for pause(false)', read_only=True),
     ParameterSpec('realtime_timing', 'thread', 'realtime: thread (a stepping thread sleeping '
                   'to absolute deadlines) | timer (an rclpy timer)', read_only=True,
@@ -341,8 +354,12 @@ class PlantConfig:
     max_timeouts: int
     lockstep_reliability: str
     resend_timeout: float
+    wait_for_readers: list
+    reader_ack_window: int
+    reader_ack_timeout: float
     stale_command_timeout: float
     safe_command: list
+    command_limit: float
     start_paused: bool
     realtime_timing: str
     overrun_policy: str

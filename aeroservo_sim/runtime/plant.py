@@ -19,6 +19,7 @@ from ..model.schema import load_model
 from ..engine.schedule import Change, RunSchedule
 from ..engine.simulate import Simulator, initial_state
 from .parameters import parse_initial
+from . import startup
 from .runs import Admission, new_run_id
 from .timing import JitterStats, StepSchedule
 
@@ -49,6 +50,7 @@ class PlantCore:
         self.config = c = config
         self.log = log or (lambda level, message: None)
         self.model_file = c.model or default_model()
+        startup.mark('plant', 'core start')
         self.model = load_model(self.model_file)
         speed = c.speed or self.model.speed
         if not speed:
@@ -72,6 +74,7 @@ class PlantCore:
                                              strict=c.database_strict)
         self.database_file = db_path
         self.database_ms = 1e3 * (time.perf_counter() - t0)
+        startup.mark('plant', 'database ready')
         x0, load, self.trim = None, None, None
         if c.trim:                        # the trim loads act throughout, from the trim state
             from ..analysis.trim import trim_state
@@ -84,6 +87,8 @@ class PlantCore:
                                  static_load=load)
         except (ValueError, RuntimeError) as exc:     # compiled: no numba, not a switch model
             raise InputError(str(exc), 'plant_node', 'backend') from None
+        startup.mark('plant', 'simulator ready')     # (the compiled step loaded or compiled)
+        startup.mark_first_call(self.sim, 'step_outputs', 'plant', 'first step')
         if x0 is None:
             initial = parse_initial(c.initial, self.model)
             try:
@@ -103,6 +108,11 @@ class PlantCore:
         safe = np.asarray(c.safe_command, float)
         self.safe_command = safe if safe.size == self.nc else np.zeros(self.nc)
         self.counters = {'rejected': 0, 'stale': 0}
+        # the command held over each step, for the run's command statistics (RMS, peak, time
+        # at the limit: analyze's figures, in the final status, with or without a recording)
+        from ..analysis.response import CommandLog
+        self.command_log = CommandLog(self.nc)
+        self._command_summary = None
         self.paused = bool(c.start_paused)
         self.finished = False
         self.stopped = None               # why stepping stopped (timeout), None while it may go on
@@ -217,6 +227,7 @@ class PlantCore:
             return False
         if self.command_tag is not None and self.config.realtime:
             self._note_age(self.sim.k - self.command_tag)
+        self.command_log.add(self.sim.k, self.command)
         # the step and the outputs of the new state with the same inputs, in one compiled call
         self.y_next = self.sim.step_outputs(self.inputs())
         if self.y_next is not None and self.scheduled:
@@ -300,6 +311,8 @@ class PlantCore:
                 self.on_change((Change(0, 'speed', self.start_speed),))
             self._apply_changes()
         self.command = np.zeros(self.nc)
+        self.command_log.clear()
+        self._command_summary = None
         self.command_tag = self._age = None
         self.finished = False
         self.stopped = None
@@ -309,6 +322,8 @@ class PlantCore:
         """Pause (True) or resume (False); returns (was_paused, message)."""
         was = self.paused
         self.paused = bool(paused)
+        if was and not self.paused:
+            startup.mark('plant', 'resumed')
         return was, (f'{"paused" if self.paused else "running"} at step {self.sim.k}, '
                      f't = {self.sim.t:.6f} s')
 
@@ -380,7 +395,23 @@ class PlantCore:
                 'foreign_publishers': self.foreign_publishers,
                 'kept_out': self.admission.total, 'kept_out_topics': self.admission.report(),
                 'disturbances': len(self.scheduled),
+                **self._final_commands(),
                 **age, **self.counters, **(extra or {})}
+
+    def _final_commands(self):
+        """``{'commands': summary}`` once the run has ended (finished, diverged, stopped):
+        per command channel RMS of the second half, peak and time at ``command_limit``, as
+        :func:`~aeroservo_sim.analysis.response.command_summary` gives them from a bag.
+        """
+        if self.state in ('running', 'paused'):
+            return {}
+        if self._command_summary is None:
+            limit = self.config.command_limit or None
+            inputs = self.model.inputs[:self.nc]
+            self._command_summary = self.command_log.summary(
+                self.config.dt, [i.name for i in inputs], limit,
+                {i.name: i.unit for i in inputs})
+        return {'commands': self._command_summary}
 
     def info(self):
         """The plant_info JSON object (latched): what a controller or recorder needs."""
@@ -390,7 +421,8 @@ class PlantCore:
             'model': m.name, 'model_file': os.path.abspath(self.model_file),
             'model_hash': m.content_hash, 'dt': c.dt, 'mode': c.mode, 'speed': self.sim.speed,
             'lockstep_reliability': c.lockstep_reliability,
-            'sensors': [{'name': o.name, 'unit': o.unit, 'kind': o.kind} for o in m.outputs],
+            'sensors': [{'name': o.name, 'unit': o.unit, 'kind': o.kind, 'label': o.label}
+                        for o in m.outputs],
             'inputs': [{'name': i.name, 'unit': i.unit} for i in m.inputs],
             'nonlinear_parameters': [{'name': q.name, 'unit': q.unit}
                                      for q in m.nonlinear_parameters],

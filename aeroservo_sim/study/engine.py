@@ -209,7 +209,8 @@ class StudyEngine:
         Processes of the LocalCluster (default: all cores).
     batch : int, optional
         Cases per task (default: about eight tasks per worker thread, at most 64 cases and
-        1e6 steps: short tasks, so that the last ones end together).
+        1e6 steps, and shorter ones at the end, so that the last ones end together: see
+        :meth:`_batch_size`).
     flush_seconds : float
         Rows received are stored at least this often.
     progress : callable, optional
@@ -263,12 +264,23 @@ class StudyEngine:
         for i in indices:
             yield case_at(self.spec, i, axes, fp)
 
-    def _batch_size(self, pending, threads):
+    def _batch_size(self, pending, threads, left=None):
+        """Cases in the next task: ``batch`` if given; else about an eighth of a worker
+        thread's share of the ``pending`` cases of the run, at most 64 cases and 1e6 steps,
+        and near the end (``left`` cases not yet sent) a thread's share of those over two,
+        down to a quarter of that size: the last tasks are short and end together (with one
+        size throughout, a worker could idle for as long as the other's last task of 64 cases,
+        0.3 s of a 3 s study).
+        """
         if self.batch:
             return int(self.batch)
         steps = max(1, int(round(self.spec.duration / self.spec.dt)))
         cap = max(1, min(64, int(1e6 // steps)))
-        return max(1, min(cap, math.ceil(pending / (8 * max(threads, 1)))))
+        threads = max(threads, 1)
+        size = max(1, min(cap, math.ceil(pending / (8 * threads))))
+        if left is None:
+            return size
+        return max(math.ceil(size / 4), min(size, math.ceil(left / (2 * threads))))
 
     def run(self):
         """Compute the missing cases and write the table; returns a :class:`StudyReport`."""
@@ -329,13 +341,14 @@ class StudyEngine:
         try:
             threads = sum(client.nthreads().values()) or 1
             report.workers = len(client.nthreads())
-            size = self._batch_size(len(todo), threads)
             cases = self._cases(todo)
+            sent = [0]
             stored = report.reused
             t0 = time.perf_counter()
             last_flush = t0
 
             def submit():
+                size = self._batch_size(len(todo), threads, len(todo) - sent[0])
                 part = []
                 for c in cases:
                     part.append(c)
@@ -343,6 +356,7 @@ class StudyEngine:
                         break
                 if not part:
                     return False
+                sent[0] += len(part)
                 key = f'aeroservo-study-{self.spec.fingerprint}-{part[0]["case_id"]}'
                 fut = client.submit(run_cases, ctx, part, key=key, pure=False)
                 futures[fut.key] = fut

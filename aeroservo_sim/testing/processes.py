@@ -28,6 +28,7 @@ from . import CONNER, SOURCE_ROOT, python_cmd, wait_for
 __all__ = [
     'DOMAIN_RANGE', 'RosProcess', 'assert_clean_exit', 'isolated_domain',
     'python_cmd', 'ros_env', 'ros_process', 'wait_for', 'quiet', 'node_process', 'statuses',
+    'later_reports',
     'plant_process', 'controller_process', 'paused_at', 'run_cli', 'graph_cli',
 ]
 
@@ -227,6 +228,22 @@ def statuses(received):
     """The JSON objects of received ``std_msgs/String`` status messages."""
     import json
     return [json.loads(m.data) for m in list(received)]
+
+
+def later_reports(received, n=3, timeout=20.0):
+    """The next ``n`` status reports (JSON objects) received after this call: what the node
+    itself says happened meanwhile, where a test would otherwise sleep and assume (a loaded
+    machine can deliver nothing during a sleep, and such a check cannot fail). Raises
+    AssertionError if fewer than ``n`` arrive within ``timeout`` seconds.
+    """
+    import time
+    start = len(received)
+    deadline = time.monotonic() + timeout
+    while len(received) < start + n and time.monotonic() < deadline:
+        time.sleep(0.01)
+    got = statuses(list(received)[start:start + n])
+    assert len(got) == n, f'{len(got)} of {n} status reports within {timeout:g} s'
+    return got
 
 
 def node_process(node, domain_id, log_dir, *, env=None, name=None, **params):

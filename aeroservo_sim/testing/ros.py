@@ -19,13 +19,14 @@ from ..nodes.background import BackgroundNode, call_service
 from . import python_cmd, wait_for
 from .processes import (DOMAIN_RANGE, WHEEL_BOOTSTRAP_VARIABLES, RosProcess, assert_clean_exit,
                         controller_process, graph_cli, isolated_domain, node_process, paused_at,
-                        plant_process, quiet, ros_env, ros_process, run_cli, statuses)
+                        later_reports, plant_process, quiet, ros_env, ros_process, run_cli,
+                        statuses)
 
 __all__ = ['Probe', 'DOMAIN_RANGE', 'WHEEL_BOOTSTRAP_VARIABLES', 'RosProcess',
            'assert_clean_exit', 'controller_process', 'graph_cli', 'isolated_domain',
            'node_process',
            'paused_at', 'plant_process', 'python_cmd', 'quiet', 'ros_env', 'ros_process',
-           'run_cli', 'statuses', 'wait_for']
+           'run_cli', 'statuses', 'later_reports', 'wait_for']
 
 
 class Probe(BackgroundNode):

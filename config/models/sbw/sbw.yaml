@@ -200,42 +200,49 @@ outputs:
 - name: forcet1_1
   unit: N
   kind: displacement
+  label: wing axial force (grid 1)
   coefficients:
     npz: arrays.npz
     array: out_forcet1_1
 - name: forcet1_8001
   unit: N
   kind: displacement
+  label: strut axial force (grid 8001)
   coefficients:
     npz: arrays.npz
     array: out_forcet1_8001
 - name: gridgt3_63
   unit: m/s^2
   kind: acceleration
+  label: wing tip vertical acceleration (grid 63)
   coefficients:
     npz: arrays.npz
     array: out_gridgt3_63
 - name: gridgt3_43
   unit: m/s^2
   kind: acceleration
+  label: wing-strut junction vertical acceleration (grid 43)
   coefficients:
     npz: arrays.npz
     array: out_gridgt3_43
 - name: gridxt1_8035
   unit: m
   kind: displacement
+  label: strut axial displacement (grid 8035)
   coefficients:
     npz: arrays.npz
     array: out_gridxt1_8035
 - name: gridxt1_8041
   unit: m
   kind: displacement
+  label: strut axial displacement (grid 8041)
   coefficients:
     npz: arrays.npz
     array: out_gridxt1_8041
 - name: strut_elongation
   unit: m
   kind: displacement
+  label: strut elongation (grid 8041 - grid 8035)
   coefficients:
     npz: arrays.npz
     array: out_strut_elongation
