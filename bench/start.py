@@ -17,7 +17,8 @@ per node             ``interpreter`` (spawn to the package's first line), ``impo
                      database and compiled step, publishers, subscriptions)
 plant                ``model``, ``database``, ``simulator`` (numba: cache load or compile)
 ``plant_seen``       the plant made to the launcher seeing it up (before: its first status,
-                     published every 0.5 s; after: its latched ``plant_info``)
+                     published every 0.5 s; after: its latched ``plant_info`` or its first
+                     status, whichever first; realtime: its first status)
 ``resume``           the launcher's pause(false) call, sent to answered
 ``first_step``       the plant resumed to its first step
 ``run``              first step to the plant's end status (the steps: ~0.15 s in lockstep)

@@ -210,11 +210,12 @@ def test_the_generic_label_rule():
 def test_simulate_reports_and_plots_the_labels(sbw, monkeypatch, tmp_path, capsys):
     from aeroservo_sim.analysis import plots
     from aeroservo_sim.cli import main
-    seen = []
+    seen, problems = [], []
     real = plots.save
 
     def save(fig, path):
         seen.append([ax.get_ylabel() for ax in fig.axes])
+        problems.extend(_overlaps(fig))
         real(fig, path)
     monkeypatch.setattr(plots, 'save', save)
     png = tmp_path / 'sbw.png'
@@ -227,6 +228,7 @@ def test_simulate_reports_and_plots_the_labels(sbw, monkeypatch, tmp_path, capsy
     ylabels = ' '.join(seen[0]).replace('\n', ' ')
     assert 'wing tip vertical acceleration (grid 63) [m/s^2]' in ylabels, seen
     assert 'gridgt3_63' not in ylabels
+    assert not problems, '\n'.join(problems)
     assert png.stat().st_size > 10_000
     # the text summary by label too
     assert main(['simulate', '--model', SBW_MODEL, '--duration', '0.1']) == 0
@@ -234,21 +236,30 @@ def test_simulate_reports_and_plots_the_labels(sbw, monkeypatch, tmp_path, capsy
 
 
 def test_the_bag_figure_uses_the_labels(sbw, monkeypatch, tmp_path):
+    """The demo's figure of the SBW: each output by its label, and the long labels fit."""
     from aeroservo_sim.analysis import plots
-    seen = []
-    monkeypatch.setattr(plots, 'save', lambda fig, path: seen.append(
-        [ax.get_ylabel() for ax in fig.axes] + [ax.get_xlabel() for ax in fig.axes]))
-    t = np.linspace(0, 1, 201)
-    names = ['forcet1_1', 'gridgt3_63']
-    sig = np.column_stack([np.sin(20 * t), np.cos(20 * t)])
-    series = {'t': t, 'names': names, 'units': {'forcet1_1': 'N', 'gridgt3_63': 'm/s^2'},
-              'signals': sig, 'rates': {n: np.gradient(sig[:, i], t)
-                                        for i, n in enumerate(names)},
-              'ref': sig[:, 0], 'ref_name': 'forcet1_1', 'region': None, 'dt': 0.005,
-              'labels': {n: SBW_LABELS[n] for n in names}, 'commands': {}, 'speeds': []}
-    plots.bag_figure(series, {'settle_time': 0.5, 'frequency': 3.2}, str(tmp_path / 'b.png'))
+    seen, problems = [], []
+
+    def save(fig, path):
+        seen.append([ax.get_ylabel() for ax in fig.axes] + [ax.get_xlabel() for ax in fig.axes])
+        problems.extend(_overlaps(fig))
+    monkeypatch.setattr(plots, 'save', save)
+    t = np.linspace(0, 4, 801)
+    names = list(SBW_LABELS)
+    units = {o.name: o.unit for o in sbw.outputs}
+    scale = {'N': 1e7, 'm/s^2': 1e3, 'm': 1.0}
+    sig = np.column_stack([scale[units[n]] * np.sin((5 + i) * t) * np.exp(t)
+                           for i, n in enumerate(names)])
+    series = {'t': t, 'names': names, 'units': units, 'signals': sig,
+              'rates': {n: np.gradient(sig[:, i], t) for i, n in enumerate(names)},
+              'ref': sig[:, 0], 'ref_name': names[0], 'region': None, 'dt': 0.005,
+              'labels': SBW_LABELS, 'commands': {}, 'speeds': []}
+    plots.bag_figure(series, {'settle_time': 2.0, 'frequency': 3.2}, str(tmp_path / 'b.png'),
+                     'strutwing at U = 198.12 m/s')
     text = ' '.join(seen[0]).replace('\n', ' ')
     assert 'wing axial force (grid 1) [N]' in text and 'forcet1_1 [' not in text, seen
+    assert 'wing-strut junction vertical acceleration (grid 43) [m/s^2]' in text
+    assert not problems, '\n'.join(problems)
 
 
 def test_plant_info_carries_the_labels(tmp_path):

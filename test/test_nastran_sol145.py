@@ -400,3 +400,85 @@ def test_spline1_carries_rigid_motion_as_spline2_does(tmp_path):
     (h2, rigid), (h1, _) = out
     for a, b in zip(h2, h1):
         np.testing.assert_allclose(b @ rigid, a @ rigid, atol=1e-10 * np.abs(a @ rigid).max())
+
+
+# --- the model file in the time domain: the Roger fit of a free aircraft -----------------
+
+@pytest.fixture(scope='module')
+def bah_model(bah, tmp_path_factory):
+    from aeroservo_sim.model.schema import load_model
+    folder = tmp_path_factory.mktemp('bah_model')
+    return load_model(sol145.write_model(bah, str(folder)))
+
+
+def test_bah_model_state_space_flutter_matches_pk_and_msc(bah_model):
+    """The state space of the written model (Roger, 4 lags over k <= 0.5, A0 = Q(0), slope at
+    k = 0.001 exact) against the p-k on its tables (the 41-point verification grid) and MSC's
+    394.0 m/s, 3.178 Hz (f06, subcase 2). Measured: 398.6 m/s, 3.171 Hz against the p-k's
+    393.3 m/s, 3.179 Hz (+1.3 %, -0.3 %) and MSC's (+1.2 %, -0.2 %); before the fix 62.7 m/s,
+    2.37 Hz, and a real root unstable from the first speed. Pinned: 2 % (the ``flutter``
+    command's agreement limit) against the p-k, 5 % (issue 23) against MSC; nothing unstable
+    below it on 5 to 450 m/s (the first instability is the flutter itself).
+    """
+    from aeroservo_sim.analysis.flutter import flutter_analysis
+    from aeroservo_sim.analysis.pk import pk_flutter
+    speeds = np.linspace(5.0, 450.0, 179)
+    fr = flutter_analysis(bah_model, speeds)[0]
+    pk = pk_flutter(bah_model, 0, np.linspace(30.0, 450.0, 30))
+    assert fr.kind == 'flutter' and fr.oscillatory_speed == fr.flutter_speed
+    assert fr.flutter_speed == pytest.approx(pk.flutter_speed, rel=0.02)
+    assert fr.flutter_frequency == pytest.approx(pk.flutter_frequency, rel=0.02)
+    assert fr.flutter_speed == pytest.approx(394.0, rel=0.05)
+    assert fr.flutter_frequency == pytest.approx(3.178, rel=0.05)
+
+
+def test_bah_model_rigid_body_roots_are_a_double_zero_and_the_short_period(bah_model):
+    """At 200 m/s: every root in the closed left half-plane; the two slowest a double zero
+    (no gravity in the model: altitude, and a climb along the flight path at constant pitch
+    attitude, give no force), measured -6e-10 and -4.9e-4 rad/s (p = s b / U ~ -5e-6: the
+    O(k^2) left of the slope fitted at k = 0.001; MSC's PK has +0.0087 1/s at 30 m/s, POINT 1),
+    pinned below 2e-3 rad/s and not growing; the short period stable and
+    heavily damped, p = s b / U = -0.038 +- 0.040i at 30 m/s in the fit's state space (MSC's PK
+    POINT 2 at 30 m/s: s = -0.645 +- 0.564i, p = -0.043 +- 0.038i). Before the fix two real
+    roots at p = +0.18 and +0.09 at every speed.
+    """
+    from aeroservo_sim.analysis.flutter import eigenvalues
+    b = bah_model.aero.reference_length
+    lam = eigenvalues(bah_model, 200.0, 0)
+    assert lam.real.max() < 1e-6
+    slow = lam[np.argsort(np.abs(lam))]
+    assert np.abs(slow[:2]).max() < 2e-3 and slow[:2].real.max() < 1e-6
+    lam30 = eigenvalues(bah_model, 30.0, 0) * b / 30.0
+    sp = lam30[(np.abs(lam30.imag) > 0.02) & (np.abs(lam30.imag) < 0.06)]
+    assert sp.size == 2
+    np.testing.assert_allclose(sp[0].real, -0.043, atol=0.006)
+    np.testing.assert_allclose(abs(sp[0].imag), 0.038, atol=0.006)
+
+
+def test_bah_model_fit_is_verified_between_its_points(bah_model):
+    """The dense-grid verification the model file carries (41 k over 0 to 10): within the
+    fitted range (k <= 0.5) the per-k matrix-norm error is below 1 % (measured 0.56 %);
+    beyond it the fit is not the forces (the warning says so: the high-k range is where the
+    structural modes sit at low airspeed, where the dynamic pressure is small).
+    """
+    rep = bah_model.aero.verification['Qhh']
+    k = rep.k
+    assert k.size == 41 and k[0] == 0.0 and k[-1] == pytest.approx(10.0)
+    assert rep.norm_error[k <= 0.5].max() < 0.01
+    assert not rep.ok and rep.bad_ranges[0][0] > 0.5
+
+
+def test_bah_model_simulates_stably_at_200_m_s(bah_model):
+    """``simulate`` at 200 m/s (half the flutter speed) from the first two elastic modes
+    displaced: the elastic coordinates decay (measured: to 10 % in 3 s), the rates stay
+    bounded; the rigid plunge drifts at most linearly (the double zero: a climb along the
+    flight path, no gravity in the model).
+    """
+    from aeroservo_sim.engine.simulate import simulate
+    r = simulate(bah_model, 200.0, 3.0, dt=1e-3, initial={'mode3': 0.1, 'mode4': 0.1})
+    assert r.status == 'ok'
+    n = bah_model.n
+    x, t = r.x, r.t
+    late, early = t >= 2.5, t <= 0.5
+    assert np.abs(x[late, 2:n]).max() < 0.3 * 0.1
+    assert np.abs(x[late, n:2 * n]).max() <= 1.5 * np.abs(x[early, n:2 * n]).max()

@@ -146,13 +146,15 @@ def test_the_modal_springs_are_the_deck_with_its_springs(layout, model):
 
 
 def test_each_region_has_its_own_root_pitch_frequency(model):
-    """The linear model of each region at 20 m/s: the root-pitch mode at 11.27 Hz (stiff)
-    and 5.82 Hz (soft), both stable (damping 0.18 % and 0.22 %).
+    """The linear model of each region at 20 m/s: the root-pitch mode at 11.16 Hz (stiff)
+    and 5.80 Hz (soft), both stable (damping 0.22 % and 0.49 %). The p-k on the base's tables
+    (no fit) gives 11.252 and 5.809 Hz: at 20 m/s the 11 Hz mode sits at k = 7, beyond the
+    base's Roger fit (k <= 0.5, where its flutter and rigid-body modes are), -0.9 % there.
     """
     stiff, soft = _pitch_mode(model, 1), _pitch_mode(model, 2)
     assert _pitch_mode(model, 0) == pytest.approx(soft, rel=1e-9)
-    assert stiff.imag / (2 * np.pi) == pytest.approx(11.267, abs=0.01)
-    assert soft.imag / (2 * np.pi) == pytest.approx(5.817, abs=0.01)
+    assert stiff.imag / (2 * np.pi) == pytest.approx(11.156, abs=0.01)
+    assert soft.imag / (2 * np.pi) == pytest.approx(5.795, abs=0.01)
     from aeroservo_sim.model.statespace import aeroelastic_system
     for i in range(3):
         assert np.linalg.eigvals(aeroelastic_system(model, model.speed, i).A).real.max() < 0

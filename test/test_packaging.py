@@ -14,7 +14,8 @@ from aeroservo_sim.testing import SOURCE_ROOT
 # their own name). A third-party import missing here fails the test: add it with its key.
 ROSDEP = {
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-    'matplotlib': 'python3-matplotlib', 'rosbags': 'python3-rosbags-pip',
+    'matplotlib': 'python3-matplotlib', 'mpl_toolkits': 'python3-matplotlib',
+    'rosbags': 'python3-rosbags-pip',
     'numba': 'python3-numba', 'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
     'ament_index_python': 'ament_index_python', 'rclpy': 'rclpy', 'std_msgs': 'std_msgs',
     'std_srvs': 'std_srvs', 'rosgraph_msgs': 'rosgraph_msgs',
@@ -76,9 +77,10 @@ def test_package_xml_format_3():
 ])
 def test_every_import_has_a_declared_rosdep_key(folder, tags):
     declared = _declared(*tags)
-    for name, where in sorted(_imports(os.path.join(SOURCE_ROOT, folder)).items()):
-        if name in OPTIONAL_PIP:
-            continue
+    root = os.path.join(SOURCE_ROOT, folder)
+    for name, where in sorted(_imports(root).items()):
+        if name in OPTIONAL_PIP or os.path.isfile(os.path.join(root, f'{name}.py')):
+            continue                  # (a sibling module: a test using another's helpers)
         assert name in ROSDEP, f'{where} imports {name!r}: give it a rosdep key in ROSDEP'
         assert ROSDEP[name] in declared, \
             f'{where} imports {name!r}, but package.xml has no <{tags[0]}>{ROSDEP[name]}<...>'

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 pytest.importorskip('rclpy', reason='needs ROS 2 (rclpy)')
@@ -18,7 +19,6 @@ pytestmark = [pytest.mark.ros, pytest.mark.process]
 from std_msgs.msg import Float64MultiArray, String
 
 from aeroservo_sim.nodes import qos
-from aeroservo_sim.nodes.compat import distribution
 from aeroservo_sim.nodes.arrays import make_array
 from aeroservo_sim.testing import SOURCE_ROOT, wait_for
 from aeroservo_sim.testing.ros import Probe, isolated_domain, ros_env
@@ -59,24 +59,30 @@ def test_two_runs_on_one_domain_record_their_own_graphs_only(tmp_path):
     for summary, bag, steps in zip(summaries, bags, (5000, 10000)):
         assert summary['succeeded'] and summary['status']['steps'] == steps
         b = read_bag(bag)
-        # lockstep: each step at most once and only this run's; every step on Kilted. On Jazzy
-        # the second graph's recorder has matched its plant late (bag B from step 399 on):
-        # the plant does not wait for the recorder (lossless lockstep recording is issue 24),
-        # so the count is pinned only from below there
-        # (a lockstep resend of a step the controller had not answered is recorded again: the
-        # protocol's duplicate, seen once for step 0 while the other graph joined)
-        own = set(b['sensors'].tags.tolist())
-        assert own <= set(range(steps + 1)), bag
-        assert len(own) >= 0.9 * (steps + 1), (bag, len(own))
-        assert len(b['nonlinear_parameters']) >= 0.9 * (steps + 1), bag   # (no step tags)
-        if distribution() != 'jazzy':
-            assert own == set(range(steps + 1)), (bag, len(own))
-            assert len(b['nonlinear_parameters']) >= steps + 1, bag
-        # the commands: every step but a few lost at the moment the other graph joined the
-        # domain (seen: 5 and 7 of run A's, tags 1442-1447, none of run B's; to be found)
-        tags = set(b['actuator_command'].tags.tolist())
-        assert len(tags) == len(b['actuator_command']) and tags <= set(range(steps + 1))
-        assert len(tags) >= steps - 10, (bag, len(tags))
+        # lockstep: every step of every per-step topic, once, and only this run's (the plant
+        # waits for its recorder, issue 24; a lockstep resend of a step the controller had
+        # not answered is recorded again: the protocol's duplicate, as on every topic)
+        every = list(range(steps + 1))
+        for key in ('sensors', 'nonlinear_parameters'):
+            assert sorted(set(b[key].tags.tolist())) == every, (bag, key)
+        # /clock and /region carry no run: the recorder writes its run's own (issue 27)
+        assert np.array_equal(np.unique(b['clock'].stamps), np.arange(steps + 1) * 1_000_000)
+        assert len(b['region']) + b['region'].duplicates == \
+            len(b['nonlinear_parameters']) + b['nonlinear_parameters'].duplicates, bag
+        assert set(np.asarray(b['region'].values).ravel().tolist()) <= \
+            set(range(len(b.plant_info['regions']))), bag
+        # the recording's own account: every step of the plant's topics; a command may be
+        # missing (seen: one of 5000-10000, at the moment the other graph's nodes matched the
+        # controller's writer, also with the controller waiting for its readers' acks: not
+        # understood, issue 27); then the bag says so: missed and counted, never complete
+        account = b.recording()
+        assert account['last_step'] == steps
+        assert not any(v for k, v in account['missed'].items() if k != '/actuator_command')
+        commands = set(b['actuator_command'].tags.tolist()) & set(range(steps))
+        assert account['missed']['/actuator_command'] == steps - len(commands) <= 2, account
+        assert account['complete'] is (len(commands) == steps)
+        # the commands: only this run's steps (a resent request's answer is there again)
+        assert set(b['actuator_command'].tags.tolist()) <= set(range(steps + 1)), bag
         assert b.plant_info['run_id'] == summary['run_id']
         assert all(s['run_id'] == summary['run_id'] for s in b['plant_status'].values)
         # what the recorder kept out is counted and named, in the bag and in the summary
@@ -103,7 +109,7 @@ def test_only_the_runs_own_nodes_steer_it(tmp_path):
                                'delay': 0.2}]})))
         gust = probe.publisher(Float64MultiArray, 'gust', qos.COMMAND)
         command = probe.publisher(Float64MultiArray, 'actuator_command', qos.COMMAND)
-        run = _start_run(tmp_path, domain, '--mode', 'realtime', '--duration', '3.0',
+        run = _start_run(tmp_path, domain, '--mode', 'realtime', '--duration', '8.0',
                          '--json', '--gust', '0.5')
         assert wait_for(lambda: info, 120.0), run.stderr.read() if run.poll() else ''
         run_id = json.loads(info[-1].data)['run_id']
@@ -119,21 +125,27 @@ def test_only_the_runs_own_nodes_steer_it(tmp_path):
         huge.data = [0.0] * 10_000_000
         gust.publish(huge)
         assert wait_for(lambda: command.get_subscription_count() > 0, 60.0)
-        for _ in range(20):
+        # until the run ends: the probe seeing the plant's reader does not mean that the
+        # plant's reader knows the probe's writer yet (Fast DDS: one side's endpoint
+        # discovery can come a participant announcement period, 3 s, later; seen: none of
+        # 20 sent in the first 0.4 s arrived, 41 of 194 sent over 3 s)
+        sent = 0
+        while run.poll() is None and sent < 2000:
             command.publish(make_array([0.1], ['flap'], run_id='another'))
+            sent += 1
             time.sleep(0.02)
         out, err = run.communicate(timeout=120)
     assert run.returncode == 0, out + err
     status = json.loads(out)['status']
-    assert status['state'] == 'finished' and status['steps'] == 3000
+    assert status['state'] == 'finished' and status['steps'] == 8000
     kept = status['kept_out_topics']
     assert kept['disturbance_schedule'] == {'count': 1, 'from': {'no run id': 1}}, kept
     # the 80 MB gust: refused before decoding where it arrives (Jazzy's Fast DDS 2 does not
     # always deliver a message that large at all); never taken either way
     assert kept.get('gust', {'from': {'too large': 1}})['from'] == {'too large': 1}, kept
-    # (of the 20 sent, those after the plant's reader knew the probe: 10 seen, gotcha 23)
-    assert list(kept['actuator_command']['from']) == ['run another'], kept
-    assert 1 <= kept['actuator_command']['count'] <= 20, kept
+    # (of those sent, the ones after the plant's reader knew the probe)
+    assert list(kept['actuator_command']['from']) == ['run another'], (sent, kept)
+    assert 1 <= kept['actuator_command']['count'] <= sent, kept
     assert status['rejected'] >= 1                     # the NaN schedule, entry by entry
     assert status['disturbances'] == 1                  # the run's own gust (--gust)
     # the 80 MB message was never decoded: the realtime plant stayed on time

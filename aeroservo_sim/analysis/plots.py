@@ -178,7 +178,8 @@ def time_history_figure(t, series, path, title='', regions=None, commands=None,
         vals, u = _display(np.asarray(values), unit)
         rms = float(np.std(vals[settled])) if settled.any() else float('nan')
         ax.plot(t, vals, lw=0.8, label=f'RMS {rms:.3g}{" " + u if u else ""} (settled)')
-        ax.set_ylabel(_ylabel(name, u), fontsize=9 if len(name) > 12 else None)
+        # a panel is 1.9 in high: some 22 characters of a label on a line
+        ax.set_ylabel(_ylabel(name, u, 22), fontsize=9 if len(name) > 12 else None)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc='upper right')
     for i, (name, unit, values) in enumerate(commands):
@@ -442,7 +443,8 @@ def bag_figure(series, summary, path, title=''):
             ylabel = f'{yn} [{yu}]'
         ax.plot(xv[~settled], yv[~settled], lw=0.4, color='0.7', label='transient')
         ax.plot(xv[settled], yv[settled], lw=0.6, color='C3', label='settled')
-        ax.set_xlabel(_ylabel(labels.get(xn, xn), xu, 48))
+        # narrower than the panel: the x offset text (``1e4``) sits at its right end
+        ax.set_xlabel(_ylabel(labels.get(xn, xn), xu, 34), fontsize=9 if xn in labels else None)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis='both', style='sci', scilimits=_SCILIMITS)

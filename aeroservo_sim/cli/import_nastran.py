@@ -39,7 +39,8 @@ def register(subparsers):
                    help='Mach number of the model file written with -o (default: that of the '
                         'first FLUTTER case finding a flutter point)')
     p.add_argument('--lags', type=positive_int, default=4, metavar='N',
-                   help="lag roots of the model file's Roger fit (default 4)")
+                   help="lag roots of the model file's Roger fit, fitted over k <= 0.5 "
+                        '(default 4)')
     p.add_argument('--no-picture', dest='picture', action='store_false',
                    help='with -o: do not draw the import picture (<deck>_import.png: grids, '
                         'boxes and the first modes through the splines)')

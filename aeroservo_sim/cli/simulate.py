@@ -137,8 +137,7 @@ def cmd_simulate(args):
     if args.plot:
         from ..analysis.plots import time_history_figure
         units = {c.name: c.unit for c in model.coordinates}
-        series = _output_series(result, model) or [
-            (n, units[n], result.coordinate(n)) for n in result.coordinates]
+        series = _plotted(result, model, units)
         commands = [(i.name, i.unit, result.command[:, j]) for j, i in enumerate(model.inputs)]
         time_history_figure(result.t, series, args.plot,
                             title=f'{model.name} at U = {speed:g} m/s: {summary.regime}',
@@ -183,9 +182,15 @@ def output_summary(result, model, settle_time):
     return out
 
 
-def _output_series(result, model):
-    """The plot's panels for a model that declares outputs: each output by its label."""
-    return [(o.label, o.unit, result.y[:, i]) for i, o in _declared(model)]
+def _plotted(result, model, units):
+    """The plot's panels: the coordinates with a physical unit (not modal ones, ``-``), then
+    the declared outputs by their labels; every coordinate where that leaves none (a modal
+    model without outputs).
+    """
+    coords = [(n, units[n], result.coordinate(n)) for n in result.coordinates]
+    series = [c for c in coords if c[1] != '-'] + [
+        (o.label, o.unit, result.y[:, i]) for i, o in _declared(model)]
+    return series or coords
 
 
 def _commands(result, model, ctrl, settle_time):

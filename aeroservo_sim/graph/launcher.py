@@ -376,6 +376,29 @@ def wait_for_run(graph, watcher, duration, progress=None, connect_timeout=60.0,
         watcher.wait_for_message(0.05)
 
 
+def _wait_for_recording(watcher, status, timeout=15.0, stall=1.0):
+    """Before the recorder is stopped: until its account (``recorder_status``) holds the
+    plant's last step on every per-step topic, or its message counts have not moved for
+    ``stall`` s (a realtime recording that lost steps), at most ``timeout`` s. What the plant's
+    writers had acknowledged may still be in the recorder's queues when the run ends (seen:
+    the last 66 steps of a loaded 5 s lockstep run lost with the SIGINT). True if complete.
+    """
+    steps = (status or {}).get('steps')
+    now = time.monotonic()
+    t_end, since, counts = now + timeout, now, None
+    while time.monotonic() < t_end:
+        recorder = watcher.recorder or {}
+        account = recorder.get('steps') or {}
+        if account.get('complete') and account.get('last_step') == steps:
+            return True
+        if recorder.get('counts') != counts:
+            counts, since = recorder.get('counts'), time.monotonic()
+        elif time.monotonic() - since > stall:
+            return False
+        watcher.wait_for_message(0.1)
+    return False
+
+
 def check_params_file(path):
     """Validate a ``ros__parameters`` file before any node starts; InputError names the file
     and the field. Parameter names are checked against the nodes' parameter tables
@@ -677,6 +700,8 @@ def run_graph(request, progress=None):
             status, why = wait_for_run(graph, watcher, request.duration, progress,
                                        disturbances=request.disturbances(),
                                        first_status=request.mode == 'realtime')
+            if request.record and why in ('finished', 'diverged'):
+                _wait_for_recording(watcher, status)
         except KeyboardInterrupt as exc:
             status, why = getattr(watcher, 'latest', None), str(exc) or 'interrupted'
         finally:

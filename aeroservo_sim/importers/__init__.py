@@ -22,6 +22,9 @@ sol145
     Nastran SOL 145 decks solved here: executive and case control, the stick or beam
     structure (assembled and its modes solved by :mod:`aeroservo_sim.structure`), the
     doublet-lattice Q_hh, the PK flutter cases, the FLUTTER SUMMARY, a model file.
+pictures
+    The picture of an import (``<name>_import.png``): grids, boxes and the first modes
+    through the splines, structure and aerodynamics side by side.
 command
     The ``aeroservo-sim import-zaero`` verb.
 
@@ -29,4 +32,5 @@ Why not pyNastran: it reads OP4 and (most) ZAERO cards, but pins numpy < 2, whic
 the project (numba, ROS 2 wheels) cannot use; the subset needed here is small, so it is read
 by these modules and tested on the vendored deck.
 """
-__all__ = ['bulk', 'nastran', 'free_format', 'zaero', 'build', 'sol145', 'command']
+__all__ = ['bulk', 'nastran', 'free_format', 'zaero', 'build', 'sol145', 'pictures',
+           'command']

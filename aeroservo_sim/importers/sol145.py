@@ -703,6 +703,9 @@ class Sol145Result:
     timings: dict
     damping: str = 'none'
     warnings: list = field(default_factory=list)
+    #: ``forces(mach, k) -> Q_hh (n_k, n, n)``: the same doublet lattice, splines and modes at
+    #: other reduced frequencies (the model file's k = 0 and its verification grid)
+    forces: object = None
 
 
 def solve(path, progress=None, machs=None):
@@ -819,8 +822,14 @@ def solve(path, progress=None, machs=None):
             cases.append(fc)
     t['flutter'] = time.perf_counter() - t2
     t['total'] = time.perf_counter() - t0
+
+    def forces(mach, k):
+        k = np.atleast_1d(np.asarray(k, float))
+        Qjj = dlm.aic(am.boxes, mach, k, am.reference_length, symmetric=am.symmetric)
+        return gaf.generalized_forces(Qjj, k, am.reference_length, am.boxes, H_load, H_col,
+                                      D_col, phi)
     return Sol145Result(deck, s, a, m, am, gs, qhh, cases, unsplined, t, damp_text,
-                        warnings=warnings)
+                        warnings=warnings, forces=forces)
 
 
 def nastran_damping(zeta):
@@ -1000,10 +1009,36 @@ def compare_qhh(result, op4_path, modes=None):
             'nastran': norm_theirs}
 
 
-def model_of(result, mach=None, lags=4):
+#: The model file's Roger fit takes the table's points up to this reduced frequency: the
+#: flutter (k = omega b / U = 0.10 for the BAH wing at 393 m/s, 3.18 Hz) and the rigid-body
+#: short period (p ~ 0.04 b / U) are there. Fitted over the whole table (to k = 10) four lags
+#: cannot follow the wing-to-tail downwash lag (its phase turns by about 7.5 k: the tail sits
+#: 15 m = 7.5 b aft) and miss the low-k forces by tens of percent; see the theory page.
+FIT_K_MAX = 0.5
+
+#: Reduced frequencies of the dense verification grid written with the model file.
+VERIFY_COUNT = 40
+
+
+def fit_lag_roots(k_fit, count):
+    """The model file's lag roots: geometric from ``k_fit / 16`` to ``1.2 k_fit``."""
+    return np.geomspace(k_fit / 16.0, 1.2 * k_fit, count)
+
+
+def model_of(result, mach=None, lags=4, k_fit=FIT_K_MAX):
     """The imported deck as a model of the package (:mod:`aeroservo_sim.model.schema`): one
     linear region, the modal M, B, K, the doublet-lattice Q_hh(ik) at one Mach number as a
-    tabulated table with Roger's fit (``lags`` roots, ZAERO's spacing over the table's k).
+    tabulated table with Roger's fit.
+
+    The fit (``lags`` roots, :func:`fit_lag_roots`) takes the table's points up to ``k_fit``
+    and the steady Q(0), computed by the doublet lattice at k = 0 (a free aircraft's plunge
+    column is exactly zero there), with ``A0 = Q(0)`` and the imaginary part exact at the
+    lowest positive k (APCONST ``da0 = 1, da1 = 2``): the low-frequency slope is then the
+    table's, so a pitch angle and the plunge rate that cancels it give no force and the
+    rigid-body roots are a double zero and the short period (an unconstrained slope leaves a
+    real root of either sign in proportion to its error). The whole table, on a dense grid of
+    ``VERIFY_COUNT`` k over the deck's range, is the model's verification table (what the
+    p-k method interpolates, and the fit is checked against).
 
     The deck's numbers are taken as SI (m, kg, s), as the BAH deck is; Nastran decks carry no
     unit, so a deck in other units needs converting first.
@@ -1019,7 +1054,6 @@ def model_of(result, mach=None, lags=4):
     (dict, dict)
         The model file's content and its arrays (``arrays.npz``).
     """
-    from ..aero.rfa import default_lag_roots
     if mach is None:
         found = [c for c in result.cases if c.flutter_speed is not None] or result.cases
         mach = found[0].mach if found else min(result.qhh)
@@ -1027,12 +1061,24 @@ def model_of(result, mach=None, lags=4):
     if key is None:
         raise BulkError(f'no aerodynamic table at Mach {mach:g} (tables at '
                         f'{sorted(result.qhh)})', result.deck.path)
+    from ..aero.rfa import Constraints, roger_fit
+    from ..aero.verification import verification_grid, verify_fit
     k, Q = result.qhh[key]
+    k_verify, Q_verify = None, None
+    if result.forces is not None:
+        k_verify = verification_grid(np.concatenate([[0.0], k]) if k[0] > 0 else k,
+                                     VERIFY_COUNT)
+        Q_verify = result.forces(key, k_verify)
     if k[0] > 0:
-        # the steady term of Roger's fit: the lowest k of the table stands for k = 0 (MSC's
-        # decks start at k = 0.001, whose Q differs from the steady one by O(k))
+        # the steady term: the doublet lattice at k = 0 where it can be computed, else the
+        # lowest k of the table standing for it (MSC's decks start at k = 0.001)
+        Q0 = Q_verify[:1] if Q_verify is not None else Q[:1].real.astype(complex)
         k = np.concatenate([[0.0], k])
-        Q = np.concatenate([Q[:1].real.astype(complex), Q])
+        Q = np.concatenate([Q0, Q])
+    sel = k <= k_fit * (1 + 1e-12)
+    need = min(k.size, (lags + 4) // 2 + 1)      # enough points for the terms of the fit
+    if np.count_nonzero(sel) < need:
+        sel = np.arange(k.size) < need
     m = result.modes
     nm = Q.shape[1]
     case = next((c for c in result.cases if abs(c.mach - key) < 1e-9), None)
@@ -1049,9 +1095,26 @@ def model_of(result, mach=None, lags=4):
                                                     np.abs(Q[:, :, i]).max()) >= 1e-12 * big]
     dropped = [i + 1 for i in range(nm) if i not in keep]
     Q = Q[:, keep][:, :, keep]
+    k_table, Q_table = k, Q
+    k, Q = k[sel], Q[sel]
+    roots = fit_lag_roots(float(k[-1]), lags)
+    constraints = Constraints(da0=1, da1=2) if k[0] == 0.0 and k.size > 1 else None
+    fit = roger_fit(k, Q, roots, constraints)
+    if Q_verify is None:
+        k_verify, Q_verify = k_table, Q_table
+    else:
+        Q_verify = Q_verify[:, keep][:, :, keep]
+    report = verify_fit(fit, k_verify, Q_verify, name='Q_hh')
+    d = report.as_dict(per_k=False)
+    d['worst_norm_error_at_fitted_k'] = verify_fit(fit, k, Q, name='Q_hh').worst
+    d['fitted_k'] = [float(x) for x in k]
+    lo = k_verify <= k[-1] * (1 + 1e-12)
+    d['worst_norm_error_within_fitted_range'] = float(report.norm_error[lo].max())
+    fit_report = {'Qhh': d, 'warnings': [report.warning()] if not report.ok else []}
     arrays = {'k': k, 'Qhh': Q, 'M': np.diag(m.mass[keep]), 'K': np.diag(m.stiffness[keep]),
               'B': np.diag((g * omega * m.mass[:nm])[keep]), 'phi': m.shapes[:, keep],
-              'grid_ids': np.array(result.assembly.ids)}
+              'grid_ids': np.array(result.assembly.ids), 'k_verify': k_verify,
+              'Qhh_verify': Q_verify}
     arrays['K'][np.abs(arrays['K']) < 1e-9 * np.abs(arrays['K']).max()] = 0.0
     speeds = case.velocities if case else np.array([1.0, 100.0])
     v_run = float(case.flutter_speed or speeds[len(speeds) // 2]) if case else 100.0
@@ -1065,7 +1128,9 @@ def model_of(result, mach=None, lags=4):
         'description': f'Imported from {os.path.basename(result.deck.path)} (Nastran SOL 145) '
                        f'by aeroservo-sim import-nastran: {nm} modes of the structure '
                        f'assembled from the deck, doublet-lattice Q_hh at M = {key:g}, '
-                       f"Roger's fit with {lags} lag roots (the model's default spacing). The "
+                       f"Roger's fit with {lags} lag roots over k <= {k[-1]:g}, A0 = Q(0) and "
+                       'the slope at the lowest k exact (the rigid-body modes), verified on '
+                       f'{k_verify.size} k to {k_verify[-1]:g}. The '
                        "deck's units taken as SI."
                        + (f' Left out: mode(s) {dropped}, with neither aerodynamic force nor '
                           'damping (decoupled neutral oscillators).' if dropped else ''),
@@ -1076,9 +1141,11 @@ def model_of(result, mach=None, lags=4):
         'aerodynamics': {'type': 'tabulated', 'file': 'arrays.npz',
                          'reference_length': float(result.aero.reference_length),
                          'gust': False,
-                         'rfa': {'method': 'roger',
-                                 'lag_roots': [float(r) for r in
-                                               default_lag_roots(float(k[-1]), lags)]}},
+                         'rfa': dict({'method': 'roger',
+                                      'lag_roots': [float(r) for r in roots]},
+                                     **({'constraints': constraints.as_dict()}
+                                        if constraints is not None else {})),
+                         'verification': 'arrays.npz', 'fit_report': fit_report},
         'flight': {'density': float(density), 'speed': round(v_run, 3),
                    'speeds': [round(v_run, 3)],
                    'flutter_scan': [float(speeds[0]), float(speeds[-1]), 301]},

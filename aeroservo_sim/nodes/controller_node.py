@@ -22,14 +22,17 @@ per model input ends the node with status 1, after one error line naming the law
 that line as the reason its run ended.
 """
 import json
+import time
 
+from rclpy.duration import Duration
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from ..engine.controllers import Channels, ControllerError, load_controller, step_law
 from ..inputs.errors import InputError
-from ..runtime.parameters import CONTROLLER
+from ..runtime.lockstep import ReaderWait
+from ..runtime.parameters import CONTROLLER, PLANT
 from ..runtime.runs import MAX_MESSAGE_BYTES, Admission, RunFilter
 from . import qos
 from ..runtime.cdr import ArrayEncoder, ArrayReader
@@ -58,6 +61,13 @@ class ControllerNode(Node):
         self.pub = self.create_publisher(Float64MultiArray, p['command_topic'],
                                          qos.for_mode(p['mode'], 'command'))
         self._publish_raw = self.pub.handle.publish_raw    # bytes, without the wrapper
+        # lockstep: the commands' readers (a recorder) acknowledge every window of steps
+        # before the next answer goes out, as the plant's writers do (ReaderWait): the
+        # command writer's keep-last history never drops a command a reader has not got
+        spec = {s.name: s.default for s in PLANT}
+        self._acks = (ReaderWait(spec['reader_ack_window'], spec['reader_ack_timeout'],
+                                 'controller')
+                      if self.lockstep else None)
         self._runs = RunFilter(p['run_id'])      # the run this controller follows
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA_READER)
         self.create_service(Trigger, '~/reset', self._srv_reset)
@@ -150,10 +160,22 @@ class ControllerNode(Node):
             self._law_failed(exc)
             return
         self.k += 1
+        if self._acks is not None and tag is not None and self._acks.due(tag):
+            self._wait_for_acks(tag)
         values = u.tolist()
         # tagged with the request's step (untagged for a plant that does not tag)
         self._last, self._last_tag = self._encoder.encode(values, tag), tag
         self._publish_raw(self._last)
+
+    def _wait_for_acks(self, tag):
+        """Wait (bounded) until every reliable reader of the commands has acknowledged
+        them all; one that does not is given up on, said once.
+        """
+        t0 = time.perf_counter()
+        ok = self.pub.wait_for_all_acked(Duration(nanoseconds=int(self._acks.timeout * 1e9)))
+        warning = self._acks.waited(tag, time.perf_counter() - t0, ok)
+        if warning:
+            self.get_logger().warning(warning)
 
     def _law_failed(self, exc):
         """The law raised or returned a bad command: the run ends with its error (logged in

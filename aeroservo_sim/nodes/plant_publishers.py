@@ -18,6 +18,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 
 from ..runtime.cdr import ArrayEncoder, encode_clock, encode_int32
 from ..runtime.diagnostics import diagnose
+from ..runtime.recording import region_tagged_topic
 from . import qos
 from .arrays import sim_time_msg
 
@@ -51,6 +52,12 @@ class PlantPublishers:
         self.pub_sensors = publisher(Float64MultiArray, t['sensors_topic'], measurement)
         self.pub_params = publisher(Float64MultiArray, t['parameters_topic'], measurement)
         self.pub_region = publisher(Int32, t['region_topic'], measurement)
+        # the region again, tagged with the step and the run (Int32 has room for neither):
+        # what a recorder of this run records as the region, so that another graph's
+        # /region on the same domain never enters its bag (lockstep and realtime)
+        self.pub_region_tagged = (
+            publisher(Float64MultiArray, region_tagged_topic(t['region_topic']), measurement)
+            if cfg.mode != 'freerun' else None)
         self.pub_state = (publisher(Float64MultiArray, t['state_topic'], measurement)
                           if cfg.publish_state else None)
         self.pub_status = publisher(String, t['status_topic'], qos.STATUS)
@@ -68,6 +75,8 @@ class PlantPublishers:
         self._sensors_handle = self.pub_sensors.handle     # publish_raw without the wrapper
         self._params_readers = self.pub_params.handle.get_subscription_count
         self._region_readers = self.pub_region.handle.get_subscription_count
+        self._region_tagged_readers = (self.pub_region_tagged.handle.get_subscription_count
+                                       if self.pub_region_tagged is not None else None)
         self._state_readers = (self.pub_state.handle.get_subscription_count
                                if self.pub_state is not None else None)
         self._clock_readers = (self.pub_clock.handle.get_subscription_count
@@ -83,6 +92,7 @@ class PlantPublishers:
         self._enc_params = ArrayEncoder(','.join(q.name for q in model.nonlinear_parameters),
                                         len(sub.Cv), run)
         self._enc_state = ArrayEncoder(','.join(sub.states), sub.n_states, run)
+        self._enc_region = ArrayEncoder('region', 1, run)
         self._sensors_raw = None           # the last sensors sent (resent as they are)
 
     def info(self):
@@ -118,6 +128,8 @@ class PlantPublishers:
             self.pub_params.publish(self._enc_params.encode(sim.parameters().tolist(), tag))
         if self._region_readers():
             self.pub_region.publish(encode_int32(int(sim.region)))
+        if self._region_tagged_readers is not None and self._region_tagged_readers():
+            self.pub_region_tagged.publish(self._enc_region.encode([float(sim.region)], tag))
         if self.pub_state is not None and self._state_readers():
             self.pub_state.publish(self._enc_state.encode(sim.x.tolist(), tag))
         if self._named is not None:
@@ -209,7 +221,7 @@ class PlantPublishers:
         """
         late = []
         for pub in (self.pub_clock, self.pub_sensors, self.pub_params, self.pub_region,
-                    self.pub_state):
+                    self.pub_region_tagged, self.pub_state):
             if pub is None or pub.get_subscription_count() == 0:
                 continue
             remaining = max(deadline - time.perf_counter(), 0.0)
@@ -225,7 +237,7 @@ class PlantPublishers:
         """
         logger = self.node.get_logger()
         for pub in (self.pub_status, self.pub_clock, self.pub_sensors, self.pub_params,
-                    self.pub_region, self.pub_state):
+                    self.pub_region, self.pub_region_tagged, self.pub_state):
             if pub is None or pub.get_subscription_count() == 0:
                 continue
             remaining = max(deadline - time.monotonic(), 0.0)

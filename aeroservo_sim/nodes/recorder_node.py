@@ -66,8 +66,8 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 
 from ..inputs.errors import InputError
 from ..runtime.parameters import RECORDER
-from ..runtime.recording import RecorderConfig, StepLedger
-from ..runtime.cdr import decode_array, run_dimension
+from ..runtime.recording import RecorderConfig, StepLedger, region_tagged_topic, step_of
+from ..runtime.cdr import decode_array, encode_clock, encode_int32, run_dimension
 from ..runtime.runs import Admission, RunFilter
 from ..vocabulary import CUSTOM_PREFIX, RECORDING_SIDECAR as SIDECAR, STORAGES
 from . import qos
@@ -216,8 +216,19 @@ class RecorderNode(Node):
         self._admission = Admission(cfg.run_id, bool(cfg.run_id))
         self._run_dim = run_dimension(cfg.run_id)
         topics = _recorded_topics(cfg)
-        self.ledger = StepLedger({self._resolve(cfg.topics[key]): LEDGER_KINDS[key]
-                                  for key, _, _ in topics if key in LEDGER_KINDS})
+        # A recorder of a run (run_id given: `aeroservo-sim run`) records only that run's
+        # graph, also where another graph shares the domain and namespace: /clock and the
+        # region carry no run (rosgraph_msgs/Clock, std_msgs/Int32), so in lockstep it writes
+        # /clock itself at the sim time of each of its run's sensor steps (t = k dt, what the
+        # plant's /clock says), and it records the region from the plant's run-tagged twin
+        # (region_tagged), written to the bag as the plant's std_msgs/Int32 /region
+        self._own_clock = bool(cfg.run_id) and cfg.mode == 'lockstep' and cfg.sim_time
+        self._tagged_region = bool(cfg.run_id) and cfg.mode != 'freerun'
+        kinds = dict(LEDGER_KINDS, **({'region_topic': 'tagged'} if self._tagged_region
+                                      else {}))
+        self._clock_conn, self._clock_tag = None, None
+        self.ledger = StepLedger({self._resolve(cfg.topics[key]): kinds[key]
+                                  for key, _, _ in topics if key in kinds})
         self._open_bag(topics)
         # -- subscriptions (raw CDR bytes straight into the writer) and recorder_status -----
         self._required = self._subscribe(topics)
@@ -273,17 +284,28 @@ class RecorderNode(Node):
             name = self._resolve(self.cfg.topics[key])
             conn = self.connections[name]
             counted = self.ledger.message if key in LEDGER_KINDS else None
-            if key == 'clock_topic':
+            if key == 'clock_topic' and self._own_clock:
+                self._clock_conn = conn          # written from the run's sensor steps
+                continue
+            if key == 'region_topic' and self._tagged_region:
+                name = self._resolve(region_tagged_topic(self.cfg.topics[key]))
+                msg_type = Float64MultiArray
+                callback = self._region_callback(conn, write, now)
+            elif key == 'clock_topic':
                 callback = self._clock_callback(conn)
             elif key == 'info_topic':
                 callback = self._info_callback(conn)
+            elif key == 'sensors_topic' and self._own_clock:
+                callback = self._writer_callback(conn, write, now, self._sensors_of_run,
+                                                 counted)
             elif msg_type is Float64MultiArray:
                 callback = self._writer_callback(conn, write, now, self._array_of_run, counted)
             elif key == 'status_topic':
                 callback = self._writer_callback(conn, write, now, self._status_of_run)
             elif key == 'schedule_topic':
                 callback = self._writer_callback(conn, write, now, self._json_of_run)
-            else:       # region (Int32): nothing in the message says its run
+            else:       # region (Int32) in freerun or of a recorder without a run: nothing
+                # in the message says its run
                 callback = self._writer_callback(conn, write, now, None, counted)
             # lockstep: the per-step readers keep all (an acknowledged sample is one the
             # history holds until it is written; a full history acknowledges nothing more,
@@ -295,7 +317,7 @@ class RecorderNode(Node):
             if key in ('sensors_topic', 'parameters_topic', 'region_topic', 'clock_topic'):
                 required.append((name, sub))
             if key in LEDGER_KINDS:
-                self._ledger_subs.append((name, sub))
+                self._ledger_subs.append((conn.topic, sub))   # (the bag's topic)
         return required
 
     def _resolve(self, topic):
@@ -333,6 +355,38 @@ class RecorderNode(Node):
         except ValueError:
             run_id = None
         return self._admission.accept(topic, run_id)
+
+    def _sensors_of_run(self, topic, data):
+        """:meth:`_array_of_run` for the sensors; in lockstep a new step of the run also
+        writes its ``/clock`` (t = k dt) first, and stamps what follows with it.
+        """
+        if not self._array_of_run(topic, data):
+            return False
+        tag = step_of(data)
+        if tag is not None and tag != self._clock_tag and self.plant_info is not None:
+            t = tag * float(self.plant_info['dt'])
+            self.stamp = round(t * 1e9)
+            self.writer.write(self._clock_conn, self.stamp, encode_clock(t))
+            self.ledger.clock(self._clock_conn.topic, self.stamp)
+            self._clock_tag = tag
+        return True
+
+    def _region_callback(self, conn, write, now):
+        """The run's region from its run-tagged twin, written as the plant's Int32."""
+        topic, sim_time = conn.topic, self.cfg.sim_time
+
+        def on_region(data):
+            if not self._array_of_run(topic, data):
+                return
+            try:
+                value = decode_array(data)[0]
+                region = int(value[0])
+            except (ValueError, IndexError, OverflowError):
+                self._admission.refuse(topic, why='malformed')
+                return
+            write(conn, self.stamp if sim_time else now(), encode_int32(region))
+            self.ledger.message(topic, data)
+        return on_region
 
     def _follow(self):
         """False while a recorder started by hand has heard no plant yet (it takes all);
@@ -442,6 +496,10 @@ class RecorderNode(Node):
         for name, sub in self._ledger_subs:
             if name not in self.ledger.published and sub.get_publisher_count() > 0:
                 self.ledger.published.add(name)
+        if self._clock_conn is not None:           # our /clock: one per sensor step
+            sensors = self._resolve(self.cfg.topics['sensors_topic'])
+            if sensors in self.ledger.published:
+                self.ledger.published.add(self._clock_conn.topic)
 
     def _publish_status(self):
         if not self._closed:

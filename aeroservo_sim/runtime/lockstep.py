@@ -172,9 +172,13 @@ class ReaderWait:
         Steps between waits (> 0).
     timeout : float
         Wall time [s] a wait lasts at most (> 0).
+    who : str
+        The node that waits: the plant (its per-step writers) or the controller (its
+        commands).
     """
 
-    def __init__(self, window, timeout):
+    def __init__(self, window, timeout, who='plant'):
+        self.who = who              # the node that waits (in its warning)
         if int(window) < 1 or not float(timeout) > 0:
             raise ValueError(f'reader_ack_window must be >= 1 and reader_ack_timeout > 0, got '
                              f'{window!r} and {timeout!r}')
@@ -212,7 +216,8 @@ class ReaderWait:
         self.given_up_at = k
         return (f'lockstep: the readers {", ".join(self.readers) or "(none named)"} did not '
                 f'acknowledge steps up to {k} within {self.timeout:g} s (reader_ack_timeout): '
-                'the plant goes on without waiting for them; the recording may miss steps')
+                f'the {self.who} goes on without waiting for them; the recording may miss '
+                'steps')
 
     def skipped(self, k):
         """Step ``k`` was due but no awaited reader is matched: nothing to wait for."""

@@ -14,9 +14,18 @@ from ..inputs.errors import InputError
 from .cdr import STEP_TAG
 from ..vocabulary import MODES, RELIABILITIES, STORAGES
 
-__all__ = ['RecorderConfig', 'StepLedger', 'StepSet', 'step_of']
+__all__ = ['RecorderConfig', 'StepLedger', 'StepSet', 'region_tagged_topic', 'step_of']
 
 _STEP_TAG = STEP_TAG.encode()
+
+
+def region_tagged_topic(region_topic):
+    """The topic of the plant's region tagged with its step and run (a Float64MultiArray of
+    one value, ``region`` in its layout): ``region`` -> ``region_tagged``. A recorder of a run
+    records it as that run's ``region`` (``std_msgs/Int32`` has room for no tag, so two
+    graphs' ``/region`` on one domain cannot be told apart).
+    """
+    return f'{region_topic}_tagged'
 
 
 def step_of(raw):
