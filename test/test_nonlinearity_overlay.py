@@ -270,8 +270,12 @@ def test_lockstep_run_records_the_offline_switching(layout, model, tmp_path):
     b = read_bag(bag)
     np.testing.assert_array_equal(np.asarray(b['region'].values).ravel(), offline.region)
     assert b['nonlinear_parameters'].channels == ['root_pitch']
-    np.testing.assert_array_equal(np.asarray(b['nonlinear_parameters'].values)[:, 0],
-                                  offline.v[:, 0])
+    # the parameter is a combination of all modal coordinates: the plant takes it as one
+    # product per step (Cv @ x), the offline run as one product of all steps (X @ Cv.T), and
+    # BLAS may sum the two in another order (seen: 1 ulp at one step of 1001); the states
+    # and so the regions are the same bit for bit
+    np.testing.assert_allclose(np.asarray(b['nonlinear_parameters'].values)[:, 0],
+                               offline.v[:, 0], rtol=1e-14, atol=1e-18)
     assert set(np.asarray(b['region'].values).tolist()) == {0, 1, 2}
 
 

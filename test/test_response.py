@@ -142,3 +142,7 @@ def test_the_command_log_gives_command_summary_of_its_rows():
     assert got == want and got['a']['time_at_limit'] > 0 and got['b']['unit'] == ''
     log.clear()
     assert len(log) == 0 and log.values()[1].shape == (0, 2)
+    # a run that ended before its first step (a law that never answered): no figures
+    empty = log.summary(1e-3, ['a', 'b'], 0.2)
+    assert empty['a'] == {'rms': None, 'peak': None, 'time_at_limit': 0.0, 'limit': 0.2,
+                          'unit': '', 'samples': 0}

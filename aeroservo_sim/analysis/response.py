@@ -380,7 +380,7 @@ def command_summary(t, commands, names, settle_time=None, limit=None, units=None
         (within 1e-9 relative) over the whole run, ``samples`` the steps with a command.
     """
     t = np.asarray(t, float)
-    u = np.asarray(commands, float).reshape(len(t), -1)
+    u = np.asarray(commands, float).reshape(len(t), -1 if len(t) else len(names))
     sl = settled_slice(t, settle_time) if len(t) else slice(0, 0)
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     units = units or {}

@@ -220,7 +220,8 @@ def overlay_model(raw, source, base_dir, read):
         for i, o in enumerate(extra):
             f = f'outputs[{i}]'
             r.mapping(o, f, required=('name',),
-                      allowed={'name', 'unit', 'kind', 'coefficients', 'displacements'})
+                      allowed={'name', 'unit', 'kind', 'coefficients', 'displacements',
+                               'label'})
             o = dict(o)
             if 'displacements' in o:
                 o['coefficients'] = combination(o, f).tolist()

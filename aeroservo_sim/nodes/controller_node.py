@@ -68,6 +68,7 @@ class ControllerNode(Node):
         self._acks = (ReaderWait(spec['reader_ack_window'], spec['reader_ack_timeout'],
                                  'controller')
                       if self.lockstep else None)
+        self._awaited = set(spec['wait_for_readers']) - {''}
         self._runs = RunFilter(p['run_id'])      # the run this controller follows
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA_READER)
         self.create_service(Trigger, '~/reset', self._srv_reset)
@@ -171,9 +172,14 @@ class ControllerNode(Node):
         """Wait (bounded) until every reliable reader of the commands has acknowledged
         them all; one that does not is given up on, said once.
         """
+        readers = [e.node_name for e in self.get_subscriptions_info_by_topic(
+            self.pub.topic_name) if e.node_name in self._awaited]
+        if not readers:      # only a recorder is waited for (as the plant does: without one,
+            self._acks.skipped(tag)     # an acknowledgement can take a heartbeat period, 3 s)
+            return
         t0 = time.perf_counter()
         ok = self.pub.wait_for_all_acked(Duration(nanoseconds=int(self._acks.timeout * 1e9)))
-        warning = self._acks.waited(tag, time.perf_counter() - t0, ok)
+        warning = self._acks.waited(tag, time.perf_counter() - t0, ok, readers)
         if warning:
             self.get_logger().warning(warning)
 
