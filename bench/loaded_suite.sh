@@ -35,7 +35,7 @@ for i in $(seq "$RUNS"); do
     result=passed
     if [ $rc -ne 0 ]; then
         result=FAILED; failed=$((failed + 1))
-        tail -60 "$dir/test.log" > "${OUT%.md}_run${i}_${commit}_${DISTRO}.log" 2>/dev/null
+        tail -60 "$dir/test.log" > "${OUT%.*}_run${i}_${commit}_${DISTRO}.log" 2>/dev/null
     fi
     printf '| %s | %s | %s | %s | %s | %s | %s |\n' "$i" "$commit" "$DISTRO" "$start" "$wall" \
         "$result" "${summary:-see log}" >> "$OUT"
