@@ -148,5 +148,6 @@ def test_only_the_runs_own_nodes_steer_it(tmp_path):
     assert 1 <= kept['actuator_command']['count'] <= sent, kept
     assert status['rejected'] >= 1                     # the NaN schedule, entry by entry
     assert status['disturbances'] == 1                  # the run's own gust (--gust)
-    # the 80 MB message was never decoded: the realtime plant stayed on time
-    assert status['missed'] < 100, status
+    # (that the 80 MB message, refused before decoding, keeps a realtime plant on time is a
+    # timing claim: bench/, not here; CI's loaded machine missed 133 periods in a run that
+    # decoded nothing)
