@@ -11,7 +11,8 @@ default. All three are measured in the same run, one after the other:
   value, over the same airspeeds, with the same initial disturbance.
 
 Rates are cases per second of computing; the study's are taken after its cluster is up and
-warm (the start-up, 2-5 s, is reported apart). The CPU time the workers (or the sweep's
+warm (a short freeplay study and a short turbulence study first: numba's cache, scipy.signal;
+the start-up, 2-5 s, is reported apart). The CPU time the workers (or the sweep's
 process) got is measured too: ``cpu_share`` is that time over wall time x processes (or
 cores), which tells a slow run on a machine busy with other work from a slow program. The
 rows of the study and of the sweep are compared: the same case gives the same regime and RMS
@@ -74,6 +75,16 @@ def study_data(n_delta, n_speed, duration=10.0):
                      'speed_ratio': {'start': 0.1, 'stop': 1.05, 'num': n_speed}}}
 
 
+# The workers are warmed by a short study of each kind: the freeplay cases load numba's cache,
+# a turbulence case imports scipy.signal (its shaping filters), 0.35-0.45 s of a worker's CPU
+# once, which would otherwise fall in the turbulence study's ~1.6 s (session 10).
+WARM_TURBULENCE = {'name': 'warm_turbulence', 'model': MODEL, 'duration': 1.0, 'dt': 1e-3,
+                   'outputs': ['beta'], 'seed': 1,
+                   'fixed': {'turbulence.spectrum': 'dryden', 'turbulence.scale_length': 10.0,
+                             'turbulence.intensity': 0.1, 'turbulence.seed': 3},
+                   'grid': {'speed_ratio': [0.4, 0.6]}}
+
+
 def _worker_cpu(client):
     """CPU seconds used so far by each worker process (user + system)."""
     def cpu():
@@ -94,9 +105,10 @@ def run_study(spec, workers, folder, tag=''):
     client, cluster = make_client(workers=workers)
     startup = time.perf_counter() - t0
     try:
-        warm = study_from_dict(dict(study_data(2, 2), duration=1.0), spec.source)
-        StudyEngine(warm, os.path.join(folder, f'warm_{workers}w{tag}'),
-                    scheduler=cluster.scheduler_address).run()
+        for i, data in enumerate((dict(study_data(2, 2), duration=1.0), WARM_TURBULENCE)):
+            warm = study_from_dict(data, spec.source)
+            StudyEngine(warm, os.path.join(folder, f'warm{i}_{workers}w{tag}'),
+                        scheduler=cluster.scheduler_address).run()
         out = os.path.join(folder, f'study_{workers}w{tag}')
         cpu0 = _worker_cpu(client)
         report = StudyEngine(spec, out, scheduler=cluster.scheduler_address).run()

@@ -2,9 +2,10 @@
 (docs/figures/sbw_gust_frequency_reference.png; issue 22, item 5).
 
 The time integration (the shipped model: the switched discrete state space with its 8-lag
-Roger fit, from the trim) against the frequency-domain response of the nominal region from
-the tabulated forces (:func:`aeroservo_sim.analysis.frequency.gust_response`: the model's
-dense verification table where it has one, else its 12-point table, interpolated linearly).
+Roger fit, the gust in 9 stations each fed its delay, from the trim) against the
+frequency-domain response of the nominal region from the tabulated forces
+(:func:`aeroservo_sim.analysis.frequency.gust_response`: the model's dense verification
+table where it has one, else its 12-point table, interpolated linearly).
 Run from the repository root, a few seconds: ``python docs/frequency_reference_figure.py``.
 """
 import os
@@ -46,7 +47,7 @@ def figure(path, duration=10.0, dt=1e-3):
     for ax, (key, label, unit, scale) in zip(axes, PANELS):
         d = diffs[key] = response_difference(a[key], b[key])
         ax.plot(sim.t, a[key] * scale, lw=1.1, color='C0',
-                label='time domain: shipped model (8-lag Roger fit)')
+                label='time domain: shipped model (8-lag Roger fit, the gust in 9 stations)')
         ax.plot(ref.t, b[key] * scale, lw=1.1, ls='--', color='C3',
                 label=f'frequency domain: {table}, linear in k')
         ax.set_ylabel(f'{label}\n[{unit}]', fontsize=9)
@@ -56,7 +57,8 @@ def figure(path, duration=10.0, dt=1e-3):
         ax.grid(alpha=0.3)
         ax.axvline(gust.delay, color='k', lw=0.6, ls=':')
     axes[0].legend(fontsize=8, loc='lower right')
-    axes[-1].set_xlabel('time [s] (gust front at the aerodynamic origin at 1 s, dotted)')
+    axes[-1].set_xlabel(f'time [s] (gust front at the first gust station at {gust.delay:.3f} s, '
+                        'dotted)')
     fig.suptitle(f'Strut-braced wing, 2.5 g trim + 1-cosine gust {g["amplitude"]:.2f} m/s, '
                  f'{g["length"]:.0f} m, {SPEED:g} m/s: deviations from the trim\n'
                  'acceptance (issue 22): RMS difference <= 10 %, peaks within 10 %'

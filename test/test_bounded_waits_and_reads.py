@@ -83,7 +83,7 @@ def test_a_scheduler_that_accepts_and_never_answers_ends_the_study(capsys, tmp_p
     assert code == 2
     assert address in line and 'cannot reach the Dask scheduler within 1 s' in line, line
     assert server.accepted                        # it did connect: the handshake was the wait
-    assert elapsed < 20, elapsed                  # bounded by --connect-timeout (twice), not forever
+    assert elapsed < 20, elapsed              # bounded by --connect-timeout (twice), not forever
 
 
 def test_a_law_that_sleeps_past_the_step_timeout_ends_the_run(capsys, monkeypatch):
@@ -119,7 +119,7 @@ def test_the_step_timeout_keeps_an_outer_alarm_and_costs_little(monkeypatch):
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
-    assert per_step < 1e-2, per_step           # a 1 ms step's budget ten times over: bench/ measures it
+    assert per_step < 1e-2, per_step          # a 1 ms step's budget ten times: bench/ measures it
 
 
 # -- 5. bounded reads ----------------------------------------------------------------------------

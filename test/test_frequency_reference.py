@@ -125,24 +125,16 @@ def test_sbw_reference_is_causal(sbw_pair):
         assert np.max(np.abs(s[before])) < 0.015 * np.max(np.abs(s)), name
 
 
-SBW_XFAIL = pytest.mark.xfail(strict=True, reason=(
-    'issue 22: the gust column is fitted within 5 % only up to k ~ 0.1 (90 % off at k = 3.8 on '
-    'the dense grid: its phase turns with the gust travelling over the wing, which Roger\'s '
-    'form cannot follow; item 4, the exact gust delays, is open). The forces pass (measured '
-    'RMS 1.9 % strut, 1.6 % wing, peaks within 1.1 %); the tip, which the higher modes and '
-    'so the higher k drive, does not: deflection RMS 14.5 %, max +11.5 %, min +28.5 %; '
-    'acceleration RMS 19 %, max +8 % (outputs at the instant of the state). Before the '
-    'verified fit: strut 58 %, wing 69 %. '
-    'Remove this mark once the tip passes (strict: an XPASS fails the suite).'))
-
-
-@pytest.mark.parametrize('signal', [
-    'strut_force', 'wing_force',
-    pytest.param('tip_deflection', marks=SBW_XFAIL),
-    pytest.param('tip_acceleration', marks=SBW_XFAIL)])
+@pytest.mark.parametrize('signal', ['strut_force', 'wing_force', 'tip_deflection',
+                                    'tip_acceleration'])
 def test_sbw_2_5g_gust_time_domain_agrees_with_the_frequency_domain(sbw_pair, signal):
     # the issue's acceptance: RMS difference at most 10 % of the response's RMS, the largest
-    # positive and negative excursions within 10 % each
+    # positive and negative excursions within 10 % each. Measured with the gust in 9
+    # stations (each fed its delay, the shipped model): strut RMS 1.8 %, wing 1.5 %, tip
+    # deflection 2.9 % (peaks within 4.0 %), tip acceleration 1.9 % (within 1.3 %). With one
+    # fitted gust column (90 % off at k = 3.8 on the dense grid: its phase turns with the gust
+    # travelling over the wing) the forces passed but the tip did not: deflection RMS 14.5 %
+    # (min +28.5 %), acceleration RMS 19.4 %
     _, sim, ref, _ = sbw_pair
     d = response_difference(sim[signal], ref[signal])
     assert d.rms <= 0.10, f'{signal}: {d}'

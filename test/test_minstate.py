@@ -53,19 +53,20 @@ def test_constraints_hold_exactly(sbw):
 
 def test_sbw_minimum_state_verified_off_its_points(sbw):
     # Fitted on the 16 k of the shipped table, verified on the 41 k of the importer's dense
-    # DLM grid it never saw. Measured with 32 lag states for Q_hh and the gust column
-    # together (62 states against Roger's 158): Q_hh 2.6 %, gust 7.9 % (A2 of Q_hh free:
-    # the apparent mass is the deck's); Roger with 8 lags per mode: Q_hh 0.5 %, gust 90 %.
+    # DLM grid it never saw. Measured with 32 lag states for Q_hh and the 9 gust stations'
+    # columns together (62 states against Roger's 222): Q_hh 4.1 %, gust 12.8 % (A2 of Q_hh
+    # free: the apparent mass is the deck's); Roger with 8 lags per mode and station: Q_hh
+    # 0.5 %, gust 2.2 % (one fitted gust column, its phase lag inside the fit: 90 %).
     a = sbw.aero
     fit, fit_g = fit_forces(a.table_k, a.table_Q, a.table_Qg, zaero_lag_roots(5.0, 32),
                             'minimum-state', Constraints(1, 0, 0), 100, Constraints(1, -1, -1))
     assert fit.fit.n_lag_states == 32
     hh = verify_fit(fit, a.verify_k, a.verify_Q).as_dict()
     hg = verify_fit(fit_g, a.verify_k, a.verify_Qg).as_dict()
-    assert hh['worst_norm_error'] < 0.04
-    assert hg['worst_norm_error'] < 0.10
+    assert hh['worst_norm_error'] < 0.05
+    assert hg['worst_norm_error'] < 0.15
     rg = verify_fit(a.rfa_gust, a.verify_k, a.verify_Qg).as_dict()
-    assert rg['worst_norm_error'] > 0.5          # what the shared-lag form gains
+    assert rg['worst_norm_error'] < 0.03          # the stations' columns have no delay to fit
 
 
 def test_a_minimum_state_model_loads_and_steps(sbw, tmp_path):

@@ -2,7 +2,8 @@
 definitions: numpy.fft's Hann-windowed spectra made anew on every call and np.linalg.norm over
 freshly subtracted arrays, as the summary computed them before its plans, windows and buffers
 were kept. Equal bit for bit, on a freeplay limit cycle of the Conner airfoil and on
-degenerate signals, so that a summary (and every study row) is unchanged by the fast path.
+degenerate signals, so that a summary (and every study row) is unchanged by the fast path; the
+harmonic fraction to rounding where its band is summed directly (``BAND_SUM``).
 """
 import numpy as np
 import pytest
@@ -45,6 +46,12 @@ def periodic_misfit(s, dt, f0):
     return best
 
 
+# The harmonic fraction of a settled part whose length has a large prime factor (3001 samples
+# here, 5001 in a 10 s study case) is summed as a direct DFT of the band and Parseval's
+# theorem, not from the transform: equal to it to rounding (test_study_summary.py).
+BAND_SUM = dict(rel=1e-12, abs=1e-15)
+
+
 def test_lags_are_the_periods_searched():
     # 1 ... 8 periods (11 Hz at 1 ms: 91, 182, ... samples), +-3 each, while under half the
     # signal (500 samples: five of them); none below one sample (400 Hz: 2.5 -> 2 samples)
@@ -79,13 +86,14 @@ def test_spectra_and_misfit_are_their_definitions(lco):
         f0 = dominant_frequency(s, dt)
         assert response.dominant_frequency(s, dt) == f0
         for f in (f0, 11.0, 0.0):
-            assert response._harmonic_fraction(s, dt, f) == harmonic_fraction(s, dt, f)
+            assert response._harmonic_fraction(s, dt, f) == pytest.approx(
+                harmonic_fraction(s, dt, f), **BAND_SUM)
             assert response._periodic_misfit(s, dt, f) == periodic_misfit(s, dt, f)
     # several signals in one transform: each its own value (and a still one gives 0)
     group = signals[:7]
     f0 = dominant_frequency(signals[2], dt)
-    assert response._harmonic_fractions(group, dt, f0) == \
-        [harmonic_fraction(s, dt, f0) for s in group]
+    assert response._harmonic_fractions(group, dt, f0) == pytest.approx(
+        [harmonic_fraction(s, dt, f0) for s in group], **BAND_SUM)
 
 
 def test_summary_is_unchanged_by_the_kept_plans(lco):
@@ -96,8 +104,8 @@ def test_summary_is_unchanged_by_the_kept_plans(lco):
     assert first == second
     f0 = dominant_frequency(res.v[settled_slice(res.t), 0], res.dt)
     assert first['frequency'] == f0
-    assert first['harmonic_fraction'] == min(harmonic_fraction(x[:, i], res.dt, f0)
-                                             for i in range(x.shape[1]))
+    assert first['harmonic_fraction'] == pytest.approx(
+        min(harmonic_fraction(x[:, i], res.dt, f0) for i in range(x.shape[1])), **BAND_SUM)
     assert first['periodic_misfit'] == periodic_misfit(res.v[settled_slice(res.t), 0],
                                                        res.dt, f0)
 

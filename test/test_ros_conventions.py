@@ -321,3 +321,80 @@ def test_plant_and_controller_on_different_distributions(ros_domain, tmp_path, c
                        controller=GainController(GAIN))
     np.testing.assert_array_equal(np.array(states[-1].data), offline.x[-1])
     assert CONNER                                   # (the shipped model both sides load)
+
+
+# A disturbance node whose DDS teardown blocks holding the GIL (a call into C++ that never
+# returns and never releases it: no Python thread, signal handler or watchdog can run), with
+# its own teardown limit; the launcher of the run is the CLI's, with its grace from the
+# environment. (Issue 24 item 4: a node killed after a complete run under load.)
+HANGING_DISTURBANCE = '''
+import ctypes
+import os
+from aeroservo_sim.nodes import spin
+from aeroservo_sim.nodes.disturbance_node import DisturbanceNode
+spin.TEARDOWN_LIMIT_S = float(os.environ['HANG_TEARDOWN_LIMIT'])
+
+
+class Hanging(DisturbanceNode):
+    def destroy_node(self):
+        while True:                             # (a signal's handler ends a sleep early)
+            ctypes.PyDLL(None).sleep(3600)      # PyDLL: the GIL stays held
+
+
+spin.run_node(Hanging)
+'''
+
+LAUNCH_WITH_HANGING_DISTURBANCE = '''
+import os, sys
+from aeroservo_sim.graph import launcher
+launcher.NODES['disturbance_node'] = 'hanging_disturbance'
+launcher.STOP_GRACE_S = float(os.environ['HANG_STOP_GRACE'])
+from aeroservo_sim.cli import main
+sys.exit(main(sys.argv[1:]))
+'''
+
+
+def _run_with_hanging_disturbance(tmp_path, limit, grace, *args):
+    import sys
+    from aeroservo_sim.testing.ros import isolated_domain, ros_env
+    modules = tmp_path / 'modules'
+    modules.mkdir()
+    (modules / 'hanging_disturbance.py').write_text(HANGING_DISTURBANCE)
+    logs = tmp_path / 'logs'
+    with isolated_domain() as domain:
+        env = ros_env(domain, tmp_path, {'HANG_TEARDOWN_LIMIT': str(limit),
+                                         'HANG_STOP_GRACE': str(grace)})
+        env['PYTHONPATH'] = os.pathsep.join([str(modules), env['PYTHONPATH']])
+        p = subprocess.run([sys.executable, '-c', LAUNCH_WITH_HANGING_DISTURBANCE, 'run',
+                            '--duration', '0.5', '--log-dir', str(logs), *args], env=env,
+                           cwd=SOURCE_ROOT, capture_output=True, text=True, timeout=300)
+    return p, (logs / 'disturbance_node.log').read_text()
+
+
+def test_a_teardown_that_holds_the_gil_ends_by_itself_and_the_complete_run_succeeds(tmp_path):
+    # the node's Python watchdog cannot run (the GIL is held): faulthandler's, which needs no
+    # GIL, writes the stacks to the node's log and exits 1, well within the launcher's grace;
+    # the run is complete, so it succeeds, and its summary says what happened
+    p, log = _run_with_hanging_disturbance(tmp_path, 1.0, 120.0)
+    assert p.returncode == 0, p.stdout + p.stderr + log
+    assert 'run ended: finished' in p.stdout
+    assert 'note: disturbance_node hung in its teardown and was ended by its watchdog ' \
+           '(status 1; the stacks are in its log); the run is complete' in p.stdout, p.stdout
+    assert 'Timeout (' in log and 'destroy_node' in log, log
+    assert 'Traceback' not in p.stderr
+
+
+def test_a_node_the_launcher_must_force_after_a_complete_run_is_said_and_the_run_succeeds(
+        tmp_path):
+    # a node that does not exit within the grace (its own limit longer than it): SIGUSR1
+    # first (its stacks to its log), then SIGTERM, then SIGKILL; the run's results are
+    # complete: exit status 0, the note in the summary, every exit code in the JSON
+    p, log = _run_with_hanging_disturbance(tmp_path, 600.0, 2.0, '--json')
+    assert p.returncode == 0, p.stdout + p.stderr + log
+    summary = json.loads(p.stdout)
+    assert summary['succeeded'] and summary['reason'] == 'finished'
+    assert summary['exit_codes']['disturbance_node'] == -9
+    assert summary['teardown'] == {'disturbance_node': 'disturbance_node did not exit within '
+                                                       '2 s of SIGINT and was stopped with '
+                                                       'SIGKILL'}
+    assert 'destroy_node' in log, log             # the stacks SIGUSR1 asked for

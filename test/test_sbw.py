@@ -50,9 +50,12 @@ def test_model_loads_and_has_four_sub_systems(sbw):
 def test_runtime_database_and_state_count(sbw):
     db = RuntimeDatabase(sbw, 1e-3, speeds=[198.12])
     sub = db.get(198.12)
-    # 15 coordinates, 15 rates, 8 lags x 15, 8 gust lag states
-    assert sub.n_states == len(state_names(sbw)) == 30 + 8 * 15 + 8
-    assert sub.Ad.shape == (4, 158, 158)
+    # 15 coordinates, 15 rates, 8 lags x 15, 8 gust lag states for each of 9 gust stations
+    # (the importer's default: at most pi b / k_max = 3.1 m apart over 22.6 m)
+    assert sbw.aero.n_gust_columns == 9
+    assert sub.n_states == len(state_names(sbw)) == 30 + 8 * 15 + 8 * 9
+    assert sub.Ad.shape == (4, 222, 222)
+    assert sub.n_inputs == 3 * 9
     assert np.all(np.isfinite(sub.Ad))
 
 

@@ -67,8 +67,11 @@ def test_computed_trim_against_the_deck(sbw, case, alpha_deg):
 def test_the_trimmed_state_is_an_equilibrium(sbw, db):
     r = trimmed_simulation(sbw, U, '2.5g', 2.0, database=db)
     dev = np.max(np.abs(r.x[:, :15] - r.x[0, :15]))
-    # round-off only (the trim residual integrates in the free plunge: 3e-7 in 2 s)
-    assert dev < 1e-8 * np.max(np.abs(r.x[0, :15]))
+    # round-off only (the trim residual integrates in the free plunge: 1.2e-6 in 2 s with the
+    # 222 states of the gust's stations, 3e-7 with one fitted gust column's 158; the elastic
+    # modes move by 2e-8 at most)
+    assert dev < 5e-8 * np.max(np.abs(r.x[0, :15]))
+    assert np.max(np.abs(r.x[:, 1:15] - r.x[0, 1:15])) < 1e-9 * np.max(np.abs(r.x[0, :15]))
     acc = [i for i, o in enumerate(sbw.outputs) if o.kind == 'acceleration']
     assert np.max(np.abs(r.y[:, acc])) < 1e-6          # m/s^2: at rest in the trimmed state
 

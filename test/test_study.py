@@ -405,11 +405,15 @@ def test_local_workers_keep_freed_memory():
     import dask
     import distributed  # noqa: F401 - (registers its configuration defaults)
     from aeroservo_sim.study import engine
+    # They also run without Dask's statistical profiler and with slower housekeeping timers
+    # (engine.WORKER_CONFIG), which the client's configuration does not keep either.
     before = dask.config.get('distributed.nanny.pre-spawn-environ')
+    kept = {k: dask.config.get(k) for k in engine.WORKER_CONFIG}
     client, cluster = engine.make_client(workers=1)
     try:
         got = client.run(lambda: {k: os.environ.get(k) for k in (
             'MALLOC_MMAP_THRESHOLD_', 'MALLOC_TRIM_THRESHOLD_', 'OMP_NUM_THREADS')})
+        config = client.run(lambda: {k: dask.config.get(k) for k in engine.WORKER_CONFIG})
     finally:
         client.close()
         cluster.close()
@@ -417,7 +421,9 @@ def test_local_workers_keep_freed_memory():
     assert env == {'MALLOC_MMAP_THRESHOLD_': str(engine.MALLOC_MMAP_THRESHOLD),
                    'MALLOC_TRIM_THRESHOLD_': str(engine.MALLOC_TRIM_THRESHOLD),
                    'OMP_NUM_THREADS': '1'}
+    assert list(config.values()) == [engine.WORKER_CONFIG]
     assert dask.config.get('distributed.nanny.pre-spawn-environ') == before
+    assert {k: dask.config.get(k) for k in engine.WORKER_CONFIG} == kept
 
 
 @pytest.fixture(scope='module')

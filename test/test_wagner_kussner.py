@@ -215,9 +215,9 @@ class SharpEdgedGust:
 
 def _gust_step_response(model, s):
     """Kussner psi of the model's fitted gust column: its lift after a unit step in w_g / U."""
-    _, G, roots, D, _, E_g = model.aero.rational_form()
-    lag = D[0] @ (E_g[:, None] * np.exp(-np.outer(roots, s)))
-    return -(G[0][0] + lag) / (4 * np.pi * model.aero.reference_length)
+    _, G, roots, D, _, E_g = model.aero.rational_form()          # (the one gust column)
+    lag = D[0] @ (E_g[:, 0][:, None] * np.exp(-np.outer(roots, s)))
+    return -(G[0][0, 0] + lag) / (4 * np.pi * model.aero.reference_length)
 
 
 def test_sears_gust_column_is_kussner():

@@ -12,7 +12,6 @@ from aeroservo_sim.cli import main
 DATA = os.path.join(os.path.dirname(__file__), 'data')
 EXAMPLES = os.path.join(DATA, 'zaero_examples')
 BODY = 'BODY7 is not supported by this importer (bodies'
-CPFACT = 'CPFACT is not supported by this importer (aerodynamic corrections are not applied)'
 SPLINE0 = ('SPLINE0 is not supported by this importer (SPLINE1, SPLINE2, SPLINE3, '
            'ATTACH)')
 NEGATIVE_K = 'the reduced frequencies must be >= 0 and increasing, got'
@@ -34,7 +33,9 @@ SWEEP = {
     'flutter/case6/agardztran.inp': ('CELLWNG (line 131)', 'CELLWNG ' + TRANSONIC),
     'flutter/case7/agardztaw.inp': ('WT2AJJ (line 74)', 'WT2AJJ is not supported by this '
                                     'importer (aerodynamic corrections are not applied)'),
-    'gloads/case1/kussner.inp': ('CPFACT (line 223)', CPFACT),
+    # (read: its FORM=FREE modal file is not among the inputs vendored here; the deck itself
+    # imports from test/data/zaero_kussner, test_zaero_kussner)
+    'gloads/case1/kussner.inp': ('ASSIGN FEM=kussner.fre', "'kussner.fre' does not exist"),
     'gloads/case2/gbj_dgust.inp': ('CAERO7 (line 69) field 14', CHORDS),
     'gloads/case3/gbj_cgust.inp': ('CAERO7 (line 57) field 14', CHORDS),
     'gloads/case4/cgust_md.inp': ('SPLINE0 (line 63)', SPLINE0),
@@ -42,7 +43,8 @@ SWEEP = {
     'mloads/case1/m144open.inp': ('MKAEROZ (line 311) field 10', NEGATIVE_K),
     'mloads/case2/m144_trim.inp': ('', 'the deck has no FIXMDEN card'),
     'mloads/case2/m144clos.inp': ('MKAEROZ (line 206) field 10', NEGATIVE_K),
-    'nlfltr/case1/freeplay.inp': ('CPFACT (line 249)', CPFACT),
+    'nlfltr/case1/freeplay.inp': ('CPFACT (line 251) field 6',
+                                  "only the FEM and GUST forms are read, got 'AESURFZ'"),
     'nlfltr/case2/strutwing.inp': None,
     'nlfltr/case3/foldwing.inp': ('MKAEROZ (line 309) field 10', NEGATIVE_K),
     'trim/case1/ha144d.inp': ('', 'the deck has no FIXMDEN card'),

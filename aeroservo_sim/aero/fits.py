@@ -25,7 +25,8 @@ def fit_forces(k, Q, Qg, roots, method='roger', constraints=None, iterations=100
     ----------
     k : ndarray (n_k,)
     Q : ndarray (n_k, n, n) complex
-    Qg : ndarray (n_k, n, 1) complex or None
+    Qg : ndarray (n_k, n, n_g) complex or None
+        The gust column, or one column per gust station.
     roots : array_like
         Lag roots (> 0).
     method : {'roger', 'minimum-state'}
@@ -54,8 +55,10 @@ def fit_forces(k, Q, Qg, roots, method='roger', constraints=None, iterations=100
         raise ValueError('the minimum-state method shares its lag roots between Q_hh and the '
                          "gust column: gust lag roots are for Roger's method")
     n = Q.shape[1]
-    zero = {n: gust_constraints.zero_terms} if (Qg is not None and gust_constraints) else None
+    ng = 0 if Qg is None else Qg.shape[2]        # one gust column, or one per station
+    zero = {n + j: gust_constraints.zero_terms for j in range(ng)} \
+        if (ng and gust_constraints) else None
     whole = minimum_state_fit(k, Q if Qg is None else np.concatenate([Q, Qg], axis=2), roots,
                               constraints, max_iter=iterations, zero_terms=zero)
     return (ColumnView(whole, slice(0, n)),
-            ColumnView(whole, slice(n, n + 1)) if Qg is not None else None)
+            ColumnView(whole, slice(n, n + ng)) if Qg is not None else None)

@@ -19,7 +19,7 @@ ch. 2 (the aerodynamic/structural interconnection, generalized aerodynamic force
 """
 import numpy as np
 
-__all__ = ['generalized_forces', 'gust_column']
+__all__ = ['generalized_forces', 'gust_column', 'gust_station_positions', 'station_columns']
 
 
 def generalized_forces(Qjj, k, reference_length, boxes, H_load, H_col, D_col, phi,
@@ -56,4 +56,41 @@ def gust_column(Qjj, k, reference_length, boxes, H_load, phi, x0=0.0, weights=No
     for i, ki in enumerate(k):
         w = nz * np.exp(-1j * (ki / reference_length) * x)
         out[i, :, 0] = left @ (Qjj[i] @ w)
+    return out
+
+
+def gust_station_positions(boxes, count):
+    """``count`` gust stations [box x units] equally spaced from the first to the last
+    collocation point along the flow, and the station of each box (the nearest).
+    """
+    x = boxes.collocation[:, 0]
+    lo, hi = float(x.min()), float(x.max())
+    count = int(count)
+    if count < 1:
+        raise ValueError(f'gust stations: need at least one, got {count}')
+    if count == 1 or hi == lo:
+        return np.array([lo]), np.zeros(x.size, dtype=int)
+    stations = np.linspace(lo, hi, count)
+    nearest = np.clip(np.rint((x - lo) / (stations[1] - lo)).astype(int), 0, count - 1)
+    return stations, nearest
+
+
+def station_columns(Qjj, k, reference_length, boxes, H_load, phi, stations, nearest,
+                    weights=None):
+    """The gust column split into stations, Q_j(ik) (n_k, n_modes, n_stations): the forces of
+    the boxes of station j (``nearest == j``) per unit gust angle, each box with its phase
+    relative to the station, ``exp(-i (k / b) (x_box - x_j))``. Summed with the stations'
+    own lags, ``sum_j Q_j exp(-i (k / b) (x_j - x0))``, they are :func:`gust_column` at x0.
+    """
+    k = np.atleast_1d(np.asarray(k, float))
+    A = boxes.area if weights is None else boxes.area * weights
+    left = ((H_load @ phi) * A[:, None]).T
+    nz = boxes.normal[:, 2]
+    rel = boxes.collocation[:, 0] - np.asarray(stations, float)[nearest]
+    member = np.zeros((nz.size, len(stations)))
+    member[np.arange(nz.size), nearest] = 1.0
+    out = np.empty((k.size, phi.shape[1], len(stations)), complex)
+    for i, ki in enumerate(k):
+        w = (nz * np.exp(-1j * (ki / reference_length) * rel))[:, None] * member
+        out[i] = left @ (Qjj[i] @ w)
     return out

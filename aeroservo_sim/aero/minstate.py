@@ -18,8 +18,9 @@ S. H. Tiffany and W. M. Adams, "Nonlinear Programming Extensions to Rational Fun
 Approximation Methods for Unsteady Aerodynamic Forces", NASA TP-2776, 1988.
 """
 import numpy as np
-from scipy.linalg import lstsq
 
+# (scipy.linalg is imported where it is used: the plant node imports this module with the
+# model's fits, ~0.18 s of its start for a Roger fit that never calls lstsq; bench/start.py)
 from .rfa import Constraints, checked_table, roger_fit
 
 __all__ = ['MinimumStateRFA', 'ColumnView', 'minimum_state_fit']
@@ -170,6 +171,7 @@ def _solve(poly, lagcols, target, weight, constraints, allowed):
     c1 = M1 @ alpha1 - NPNp @ L                               # (n_el, 3, n_a)
     G = (P @ c1 + L).reshape(-1, n_a)
     r0 = (np.einsum('ekf,ef->ek', P, c0) - y).reshape(-1)
+    from scipy.linalg import lstsq
     # gelsy (complete orthogonal factorization): a tenth of gelsd's time on these shapes
     x = lstsq(G, -r0, lapack_driver='gelsy', check_finite=False)[0] if n_a else np.zeros(0)
     a = (c0 + c1 @ x) * allowed

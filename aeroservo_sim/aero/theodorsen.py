@@ -23,7 +23,9 @@ R. L. Bisplinghoff, H. Ashley and R. L. Halfman, *Aeroelasticity*, Addison-Wesle
 sec. 5-7 (Sears' function, Kussner's function).
 """
 import numpy as np
-from scipy.special import hankel2, j0, j1
+
+# scipy.special is imported where it is used: a process that imports this module (with the
+# model schema's table builders) and evaluates no function of it does not pay for it
 
 __all__ = ['theodorsen_function', 'sears_function', 'theodorsen_constants', 'airfoil_gaf',
            'AirfoilGeometry', 'GUST_MODELS']
@@ -48,6 +50,7 @@ def theodorsen_function(k):
     k = np.asarray(k, dtype=float)
     if np.any(k < 0):
         raise ValueError('reduced frequency k must be >= 0')
+    from scipy.special import hankel2
     out = np.ones(k.shape, dtype=complex)
     pos = k > 0
     h1 = hankel2(1, k[pos])
@@ -85,6 +88,7 @@ def sears_function(k, reference='leading_edge'):
     """
     if reference not in ('leading_edge', 'mid_chord'):
         raise ValueError(f"reference must be 'leading_edge' or 'mid_chord', got {reference!r}")
+    from scipy.special import j0, j1
     k = np.asarray(k, dtype=float)
     C = np.asarray(theodorsen_function(k))
     S = C * (j0(k) - 1j * j1(k)) + 1j * j1(k)

@@ -125,6 +125,14 @@ def aero_table(model, table='auto'):
     """
     if table not in TABLES:
         raise ValueError(f'table must be one of {TABLES}, got {table!r}')
+    name, k, Q, Qg = _station_table(model, table)
+    if Qg.shape[2] > 1:             # a gust split into stations: the column at its reference
+        from ..model.gust_stations import combined_column
+        Qg = combined_column(Qg, k, model.aero.reference_length, model.aero.gust_stations)
+    return name, k, Q, Qg
+
+
+def _station_table(model, table):
     aero = model.aero
     dense = [getattr(aero, f, None) for f in ('verify_k', 'verify_Q', 'verify_Qg')]
     if table == 'verify' or (table == 'auto' and all(a is not None for a in dense)):

@@ -123,7 +123,16 @@ def _harmonic_fraction(s, dt, f0):
 
 
 def _harmonic_fractions(signals, dt, f0):
-    """:func:`_harmonic_fraction` of each of ``signals`` (equal lengths), in one transform."""
+    """:func:`_harmonic_fraction` of each of ``signals`` (equal lengths), in one transform.
+
+    Where the settled part's length has a large prime factor (5001 samples: 3 x 1667, a
+    Bluestein transform 7x the cost of one of 5000) and the band is narrow, the band's bins
+    are summed as a direct DFT and the whole spectrum's by Parseval's theorem
+    (:func:`_band_fractions`), else from the FFT as before: the two agree to rounding (to
+    1e-12 relative, 1e-15 absolute: tested against numpy.fft's spectrum; the regime of every
+    freeplay study case is the transform's). Measured on the freeplay clearance study's
+    cases, the summary costs 0.95 ms a case instead of 1.15.
+    """
     rows = [s - s.mean() for s in signals]
     out = [0.0] * len(rows)
     live = [i for i, s in enumerate(rows) if f0 > 0 and np.any(s)]
@@ -134,12 +143,89 @@ def _harmonic_fractions(signals, dt, f0):
     block = np.empty((len(live), size))
     for j, i in enumerate(live):
         np.multiply(rows[i], w, out=block[j])
-    spec = np.abs(rfft(block, axis=-1)) ** 2
     f = _frequencies(size, dt)
     band = (f > 0.85 * f0) & (f < 1.15 * f0)
+    k = np.flatnonzero(band)
+    fast = _band_fractions(block, k) if _direct_band(size, k) else None
+    if fast is not None:
+        for j, i in enumerate(live):
+            out[i] = fast[j]
+        return out
+    spec = np.abs(rfft(block, axis=-1)) ** 2
     for j, i in enumerate(live):
         out[i] = float(spec[j][band].sum() / spec[j][1:].sum())
     return out
+
+
+#: The direct band sum (:func:`_band_fractions`): twiddles in blocks of this many bins, used
+#: for bands of at most ``_BAND_BLOCKS`` blocks of a length whose largest prime factor exceeds
+#: ``_SMOOTH`` (pocketfft's Bluestein case), of at most ``_DIRECT_MAX`` samples (the blocks
+#: kept: at most 8, 4 MB each at that length; a study's cases touch a few).
+_BAND_BLOCK = 16
+_BAND_BLOCKS = 3
+_SMOOTH = 64
+_DIRECT_MAX = 1 << 14
+
+
+@lru_cache(maxsize=16)
+def _largest_prime_factor(n):
+    p, big = 2, 1
+    while p * p <= n:
+        while n % p == 0:
+            big, n = p, n // p
+        p += 1
+    return max(big, n)
+
+
+def _direct_band(size, k):
+    """Whether the band of bins ``k`` (contiguous) of a ``size``-sample spectrum is summed
+    directly (:func:`_band_fractions`) rather than from the transform.
+    """
+    if size > _DIRECT_MAX or _largest_prime_factor(size) <= _SMOOTH:
+        return False
+    return k.size == 0 or k[-1] // _BAND_BLOCK - k[0] // _BAND_BLOCK < _BAND_BLOCKS
+
+
+@lru_cache(maxsize=8)
+def _twiddles(size, block):
+    """``[cos | sin](2 pi k n / size)`` for the ``_BAND_BLOCK`` bins ``k`` of ``block``,
+    ``n < size`` (size, 2 _BAND_BLOCK), read-only; ``k n`` reduced modulo ``size`` exactly.
+    """
+    k = np.arange(block * _BAND_BLOCK, (block + 1) * _BAND_BLOCK, dtype=np.int64)
+    angle = (2 * np.pi / size) * (np.multiply.outer(np.arange(size, dtype=np.int64), k) % size)
+    T = np.concatenate([np.cos(angle), np.sin(angle)], axis=1)
+    T.flags.writeable = False
+    return T
+
+
+def _band_fractions(block, k):
+    """The share of each row's spectrum ``|rfft(row)|^2`` (bins 1 ... size // 2) in bins
+    ``k`` (contiguous), without the transform: the band's bins as a direct DFT, their sum by
+    Parseval's theorem (``sum_n y_n^2 = (1/N) sum_k |Y_k|^2`` over all N bins, the negative ones
+    the conjugates of the positive). None where a row's mean bin ``Y_0`` holds over half its
+    energy (the difference would cancel) or the spectrum is zero: the FFT decides those.
+    """
+    n = block.shape[1]
+    energy = np.einsum('ij,ij->i', block, block) * n
+    y0 = block.sum(axis=1)
+    total = energy - y0 * y0
+    if n % 2 == 0:
+        yn = block[:, ::2].sum(axis=1) - block[:, 1::2].sum(axis=1)
+        total = total + yn * yn
+    total = 0.5 * total
+    if not np.all(y0 * y0 <= 0.5 * energy) or not np.all(total > 0):
+        return None
+    if k.size == 0:
+        return [0.0] * block.shape[0]
+    first, last = k[0] // _BAND_BLOCK, k[-1] // _BAND_BLOCK
+    band = np.zeros(block.shape[0])
+    for b in range(first, last + 1):
+        P = block @ _twiddles(n, b)
+        lo = max(k[0] - b * _BAND_BLOCK, 0)
+        hi = min(k[-1] + 1 - b * _BAND_BLOCK, _BAND_BLOCK)
+        re, im = P[:, lo:hi], P[:, _BAND_BLOCK + lo:_BAND_BLOCK + hi]
+        band += (re * re + im * im).sum(axis=1)
+    return [float(b / t) for b, t in zip(band, total)]
 
 
 def _periodic_misfit(s, dt, f0):

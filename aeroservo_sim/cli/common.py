@@ -232,12 +232,15 @@ def run_schedule(args, dt, duration):
 
 
 def add_graph_arguments(parser):
-    """``--namespace``, ``--timeout`` (param, pause, resume, step, reset): the running graph
-    a verb talks to, on the ROS domain of ``ROS_DOMAIN_ID``.
+    """``--namespace``, ``--run-id``, ``--timeout`` (param, pause, resume, step, reset): the
+    running graph a verb talks to, on the ROS domain of ``ROS_DOMAIN_ID``.
     """
     parser.add_argument('--namespace', default='', metavar='NS',
                         help="the graph's namespace (as given to aeroservo-sim run "
                              '--namespace); the domain is $ROS_DOMAIN_ID')
+    parser.add_argument('--run-id', default=None, metavar='ID',
+                        help='the run to steer (its plant_info and status carry it); '
+                             'default: the one run in the namespace')
     parser.add_argument('--timeout', type=positive_float, default=10.0, metavar='SECONDS',
                         help='wall time to wait for the node to answer [s] (10)')
 
@@ -254,14 +257,15 @@ def add_graph_verb(sub, name, help, func):
 
 def talk_to_graph(args, action):
     """``action(graph)`` on a :class:`~aeroservo_sim.graph.control.GraphControl` of the
-    graph in ``--namespace``; its answer printed. Exit status 0, or 1 when no node answered
-    (or the node refused), with one line on stderr.
+    graph in ``--namespace`` (the run of ``--run-id``, or the one run there); its answer
+    printed. Exit status 0, or 1 when no node answered (or the node refused, or several runs
+    are there and ``--run-id`` chose none: their ids named), with one line on stderr.
     """
-    from ..graph.control import GraphControl, NoAnswer
+    from ..graph.control import GraphControl, NoAnswer, SeveralRuns
     try:
-        with GraphControl(args.namespace, args.timeout) as graph:
+        with GraphControl(args.namespace, args.timeout, args.run_id) as graph:
             ok, text = action(graph)
-    except NoAnswer as exc:
+    except (NoAnswer, SeveralRuns) as exc:
         ok, text = False, str(exc)
     if not ok:
         print(f'aeroservo-sim {args.command}: error: {text}', file=sys.stderr)
@@ -420,6 +424,8 @@ def print_outcome(outcome):
         if outcome.log_dir:
             print(f'  node logs: {outcome.log_dir}', file=sys.stderr)
     print(f'run ended: {outcome.reason}')
+    for note in (getattr(outcome, 'teardown', None) or {}).values():   # results all kept
+        print(f'  note: {note}; the run is complete (node logs: {outcome.log_dir})')
     status = outcome.status
     if status:
         print(f'  {status["steps"]} steps, sim time {status["sim_time"]:.3f} s, '

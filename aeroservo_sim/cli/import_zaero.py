@@ -10,7 +10,7 @@ import os
 import sys
 
 from .common import check_output
-from .validators import existing_file, macroelement_label, positive_int
+from .validators import existing_file, macroelement_label, nonnegative_int, positive_int
 
 __all__ = ['register', 'cmd_import_zaero']
 
@@ -46,6 +46,11 @@ def register(subparsers):
     p.add_argument('--gust-lags', type=positive_int, default=None, metavar='N',
                    help="Roger's method: the gust column's own lag roots, ZAERO's spacing "
                         "(default: Q_hh's)")
+    p.add_argument('--gust-stations', type=nonnegative_int, default=None, metavar='N',
+                   help='split the gust column into N stations along the flow, each fed the '
+                        'gust with its own delay x / U, exactly (default: spaced at most '
+                        'pi b / k_max apart, at least 2; 0: one fitted column, its phase lag '
+                        'inside the fit)')
     p.add_argument('--no-picture', dest='picture', action='store_false',
                    help='do not draw the import picture (<name>_import.png: grids, boxes and '
                         'the first modes through the splines)')
@@ -55,9 +60,13 @@ def register(subparsers):
 
 def cmd_import_zaero(args):
     from ..inputs.errors import InputError
-    from ..importers.build import import_zaero, write_model
+    from ..importers.build import GUST_STATIONS, import_zaero, write_model
     from ..importers.bulk import BulkError
     check_output(args.output, '--output', folder=True)
+    from ..inputs import limits
+    if args.gust_stations is not None and args.gust_stations > limits.GUST_STATIONS:
+        raise InputError(f'at most {limits.GUST_STATIONS} gust stations, got '
+                         f'{args.gust_stations}', '--gust-stations')
     stem = os.path.splitext(os.path.basename(args.deck))[0]
     name = args.name or f'{stem}.yaml'
     show = None if args.json or not sys.stderr.isatty() else (
@@ -65,7 +74,9 @@ def cmd_import_zaero(args):
     try:
         result = import_zaero(args.deck, progress=show, bending_only=args.bending_only,
                               gap_fill=args.gap_fill, rfa=args.rfa, lags=args.lags,
-                              free_terms=args.free_terms, gust_lags=args.gust_lags)
+                              free_terms=args.free_terms, gust_lags=args.gust_lags,
+                              gust_stations=(GUST_STATIONS if args.gust_stations is None
+                                             else args.gust_stations))
     except BulkError:
         raise
     except (ValueError, KeyError) as exc:
@@ -92,6 +103,7 @@ def cmd_import_zaero(args):
         print(f'wrote {path} ({r["n_modes"]} modes, {r["n_boxes"]} boxes, M = {r["mach"]}, '
               f'{len(r["k"])} reduced frequencies, {r["lag_states"]} aerodynamic lag states)')
         print(f'rational fit: {r["rfa"]}')
+        print(f'gust: {r["gust"]}')
         added = fv['gap_fill']['added_k']
         print(('gap fill: added k = ' + ', '.join(f'{x:.4g}' for x in added)
                + f' to the deck\'s {len(fv["gap_fill"]["deck_k"])} ({fv["gap_fill"]["rule"]})')

@@ -1,5 +1,6 @@
 """``aeroservo-sim param get|set NODE NAME [VALUE]``: a parameter of a node of a running graph
-(rclpy's parameter services), for users without the ros2 command line.
+(rclpy's parameter services; the plant's under its run's name, ``--run-id`` or the one run
+there), for users without the ros2 command line.
 """
 import json
 

@@ -1,4 +1,6 @@
-"""``aeroservo-sim pause``: pause the plant of a running graph (its ``pause`` service)."""
+"""``aeroservo-sim pause``: pause the plant of a running graph (its run's ``pause`` service,
+``plant_node/run_<id>/pause``: ``--run-id``, or the one run in the namespace).
+"""
 from .common import add_graph_verb, talk_to_graph
 
 __all__ = ['register', 'cmd_pause']

@@ -16,6 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.discretize import zoh
+from ..model.gust_stations import station_rows
 
 __all__ = ['OneMinusCosineGust', 'Turbulence', 'PilotInput', 'disturbance_from_dict',
            'PILOT_SHAPES', 'input_history']
@@ -95,6 +96,7 @@ class Turbulence:
             if not v > 0:
                 raise ValueError(f'{name} must be > 0, got {v}')
         self.spectrum, self.intensity, self.dt, self.seed = spectrum, intensity, dt, int(seed)
+        self.speed = float(speed)          # (the frozen field's convection: gust stations)
         self._filter = _forming_filter(spectrum, float(scale_length) / float(speed), float(dt))
         self._gain = intensity / self._filter.sigma
         self._cache = np.zeros((0, 3))
@@ -287,14 +289,21 @@ def disturbance_from_dict(spec, speed, dt):
 def input_history(model, disturbances, t, input_names):
     """The model inputs (n_steps, n_inputs) produced by ``disturbances`` at times ``t``.
 
-    Pilot inputs add onto their channel; gusts add onto the gust velocity and its derivatives.
+    Pilot inputs add onto their channel; gusts add onto the gust velocity and its derivatives,
+    at each gust station of the model with its delay (the station's distance over the gust's
+    airspeed, :mod:`aeroservo_sim.model.gust_stations`).
     """
     U = np.zeros((len(t), len(input_names)))
+    stations = model.aero.gust_stations
     for d in disturbances or []:
         if d.kind == 'gust':
             if 'gust_velocity' not in input_names:
                 raise ValueError('the model has no gust input (set aerodynamics.gust: true)')
             j = input_names.index('gust_velocity')
+            if stations is not None:
+                delays = np.asarray(stations, float) / d.speed
+                U[:, j:j + 3 * delays.size] += station_rows(d.sample, t, delays)
+                continue
             w, wd, wdd = d.sample(t)
             U[:, j] += w
             U[:, j + 1] += wd

@@ -39,6 +39,18 @@ NODES = {
 #: The prefix of an rclpy log line: ``[ERROR] [1712345678.123456789] [controller_node]: ``.
 _ROS_LOG_PREFIX = re.compile(r'^\[(ERROR|FATAL)\] \[[0-9.]+\] \[[^\]]*\]: ')
 
+#: Seconds a node has after SIGINT to exit by itself before the launcher escalates (SIGTERM,
+#: then SIGKILL). A node bounds its own teardown well within it
+#: (:data:`aeroservo_sim.nodes.spin.TEARDOWN_LIMIT_S` per part, and a backstop), so that on a
+#: loaded machine its close (a recorder's bag) and the DDS teardown still fit.
+STOP_GRACE_S = 20.0
+
+#: The lines a node's log holds when its bounded teardown ended it
+#: (:func:`aeroservo_sim.nodes.spin._bounded`): its own watchdog's message, or faulthandler's
+#: header ("Timeout (0:00:07)!") before the stacks it dumps.
+_TEARDOWN_EXPIRED = re.compile(r'^(\[[^\]]+\] .* did not end within [0-9.]+ s: exiting without it'
+                               r'|Timeout \([0-9:.]+\)!)')
+
 
 def namespace_of(text):
     """A ROS namespace as ``/a/b`` ('' for none); InputError for an invalid one."""
@@ -102,6 +114,8 @@ class NodeProcesses:
         self.namespace = namespace_of(namespace)
         self.procs = {}
         self.started = False                 # the plant was released (wait_for_run)
+        self.forced = {}                     # {name: signal name} of the nodes stop() forced
+        self.interrupted = set()             # the nodes sent their SIGINT (once each)
         self._logs = []
 
     def command(self, name):
@@ -165,29 +179,75 @@ class NodeProcesses:
         p = self.procs.get(name)
         return p is not None and p.poll() is None
 
-    def stop(self, timeout=10.0, first=None):
-        """SIGINT every process (``first`` before the others), escalate if it lingers."""
+    def stop(self, timeout=None, first=None):
+        """SIGINT every process (``first`` before the others), escalate if it lingers.
+
+        Each node has ``timeout`` s (:data:`STOP_GRACE_S`) to exit by itself; one that does
+        not gets SIGUSR1 first (a node's faulthandler writes every thread's stack to its log:
+        where it hung), then SIGTERM and SIGKILL. The nodes forced so are in ``forced``.
+        """
+        timeout = STOP_GRACE_S if timeout is None else timeout
         order = ([first] if first in self.procs else []) + \
             [n for n in self.procs if n != first]
         for name in order:
-            self._signal(name, signal.SIGINT)
+            self.interrupt(name)
             if name == first:
                 self._wait(name, timeout)
         for name in order:
             if not self._wait(name, timeout):
+                self.forced[name] = 'SIGUSR1'    # (what ends a node without faulthandler)
+                self._signal(name, signal.SIGUSR1, group=False)
+                if self._wait(name, 0.5):
+                    continue
+                self.forced[name] = 'SIGTERM'
                 self._signal(name, signal.SIGTERM)
                 if not self._wait(name, 3.0):
+                    self.forced[name] = 'SIGKILL'
                     self._signal(name, signal.SIGKILL)
                     self._wait(name, 3.0)
         for f in self._logs:
             f.close()
         return {name: p.returncode for name, p in self.procs.items()}
 
-    def _signal(self, name, sig):
+    def teardown_note(self, name, grace=None):
+        """Why a node's end after a complete run was not its own clean exit, or None: the
+        launcher forced it (it did not exit within the grace), or its bounded teardown ended
+        it (:func:`aeroservo_sim.nodes.spin._bounded`).
+        """
+        grace = STOP_GRACE_S if grace is None else grace
+        if name in self.forced:
+            return (f'{name} did not exit within {grace:g} s of SIGINT and was stopped with '
+                    f'{self.forced[name]}')
+        try:
+            with open(self.log_path(name), errors='replace') as f:
+                expired = next((line.strip() for line in f
+                                if _TEARDOWN_EXPIRED.match(line)), None)
+        except OSError:
+            return None
+        if expired is None:
+            return None
+        code = self.procs[name].returncode
+        if expired.startswith('Timeout'):
+            return (f'{name} hung in its teardown and was ended by its watchdog (status '
+                    f'{code}; the stacks are in its log)')
+        return f'{name}: {expired.split("] ", 1)[-1]}'
+
+    def interrupt(self, name):
+        """SIGINT to a node, once: a second one, arriving while its Python interpreter
+        finalises (its handlers back to the default), would kill it (status -2).
+        """
+        if name in self.procs and name not in self.interrupted:
+            self.interrupted.add(name)
+            self._signal(name, signal.SIGINT)
+
+    def _signal(self, name, sig, group=True):
         p = self.procs[name]
         if p.poll() is None:
             try:
-                os.killpg(p.pid, sig)
+                if group:
+                    os.killpg(p.pid, sig)
+                else:
+                    os.kill(p.pid, sig)
             except ProcessLookupError:
                 pass
 
@@ -233,7 +293,10 @@ class StatusWatcher:
         node.create_subscription(String, f'{ns}/plant_info', self._on_info,
                                  qos.METADATA_READER)
         self._SetBool = SetBool
-        self._pause = node.create_client(SetBool, f'{ns}/plant_node/pause')
+        # the run's own pause service (named by the run: nodes.run_services)
+        from ..nodes.run_services import run_service
+        self._pause = node.create_client(SetBool, run_service(f'{ns}/plant_node', run_id, 'pause')
+                                         if run_id else f'{ns}/plant_node/pause')
 
     def _on_recorder(self, msg):
         try:
@@ -301,6 +364,22 @@ class StatusWatcher:
                                 resend, done=running)
         return response is True or (response is not None and response.success)
 
+    def stop_following_status(self):
+        """Unsubscribe from ``plant_status`` (the run's end status is here).
+
+        The plant's last act is to wait until every reader of its status acknowledged it
+        (``PlantPublishers.flush``); a reader acknowledges at the writer's next heartbeat
+        (Fast DDS: every 3 s; measured 2.5 s of a 1 s run's wall time). A reader that leaves
+        is waited for no longer: the plant exits at once.
+        """
+        node = self._bg.node
+        for sub in list(node.subscriptions):
+            if sub.topic_name.rsplit('/', 1)[-1] == 'plant_status':
+                try:
+                    node.destroy_subscription(sub)
+                except Exception:  # noqa: BLE001 - gone with the context already
+                    pass
+
     def close(self):
         self._bg.close()
 
@@ -359,6 +438,17 @@ def wait_for_run(graph, watcher, duration, progress=None, connect_timeout=60.0,
         status = watcher.latest
         if status is not None and status['state'] in END_STATES:
             startup.mark('launcher', f'end status {status["state"]}')
+            # the plant's last act waits until its readers acknowledged its last messages,
+            # which a reader does at the writer's next heartbeat (Fast DDS: every 3 s; 2.5 s
+            # of a 1 s run's wall time). The watcher, the controller and the disturbance node
+            # need none of them: they leave (a reader that leaves is not waited for), and the
+            # plant exits at once. With a recorder the controller and the disturbance node
+            # stay until the recording is complete (their last messages may still be on the
+            # way to it); a recorder and other readers are waited for as before.
+            watcher.stop_following_status()
+            if 'recorder_node' not in graph.procs:
+                for name in ('controller_node', 'disturbance_node'):
+                    graph.interrupt(name)
             if status['state'] == 'finished':      # it exits by itself: let it
                 graph.wait('plant_node', 5.0)
             startup.mark('launcher', 'plant exited')
@@ -557,14 +647,18 @@ class RunOutcome:
     commands: dict = None
     kept_out: dict = None
     recording: dict = None             # the steps the bag holds and missed (BagData.recording)
+    teardown: dict = None              # {node: note} of the nodes whose end after the run hung
 
     @property
     def succeeded(self):
         """The plant reached the end of its run (``finished``, or ``diverged``: a result) and
-        every node exited cleanly.
+        every node exited cleanly, or hung only in its teardown after the complete run
+        (``teardown``: the results are all there; the run's summary says so).
         """
+        excused = self.teardown or {}
         return (self.reason in ('finished', 'diverged') and self.recovered is None
-                and all(code == 0 for code in self.exit_codes.values()))
+                and all(code == 0 or name in excused
+                        for name, code in self.exit_codes.items()))
 
     @property
     def exit_code(self):
@@ -584,7 +678,8 @@ class RunOutcome:
                 'record': self.record, 'succeeded': self.succeeded, 'logs': self.log_dir,
                 'recovered': self.recovered, 'domain': self.domain, 'run_id': self.run_id,
                 'foreign_status': self.foreign_status, 'commands': self.commands,
-                'kept_out': self.kept_out, 'recording': self.recording}
+                'kept_out': self.kept_out, 'recording': self.recording,
+                'teardown': self.teardown}
 
 
 def _kept_out(status, bag):
@@ -711,10 +806,21 @@ def run_graph(request, progress=None):
                 watcher.close()
             startup.mark('launcher', 'watcher closed')
     foreign = watcher.runs.foreign if watcher is not None else 0
-    for name, code in codes.items():           # a node that did not stop cleanly says so
-        if code not in (0, None) and why in ('finished', 'diverged'):
-            why = graph.describe_exit(name)
-            break
+    # After a complete run (the plant's end status seen): a node whose teardown hung (forced
+    # by stop(), or ended by its own watchdog) is noted, and the run still succeeds, its
+    # results are all there (a recorder stopped before its bag was closed leaves a bag to
+    # recover, and that fails the run as before); a node that exited with an error of its own
+    # fails the run, named with its first error line.
+    teardown = {}
+    if why in ('finished', 'diverged'):
+        for name in codes:
+            note = graph.teardown_note(name)
+            if note:
+                teardown[name] = note
+        for name, code in codes.items():       # a node that did not stop cleanly says so
+            if code not in (0, None) and name not in teardown:
+                why = graph.describe_exit(name)
+                break
     bag = recovered = None
     if request.record and not graph.started:
         import shutil                   # the folder this run made, with nothing of a run in it
@@ -733,9 +839,9 @@ def run_graph(request, progress=None):
     outcome = RunOutcome(why, status, codes, bag, graph.log_dir, recovered, domain,
                          request.run_id, foreign,
                          _recorded_commands(bag) or (status or {}).get('commands'),
-                         _kept_out(status, bag), _recording(bag))
-    graph.cleanup(keep=not outcome.succeeded)
-    if graph.own_logs and outcome.succeeded:
+                         _kept_out(status, bag), _recording(bag), teardown or None)
+    graph.cleanup(keep=not outcome.succeeded or bool(teardown))
+    if graph.own_logs and outcome.succeeded and not teardown:
         outcome.log_dir = None
     startup.mark('launcher', 'outcome')
     return outcome

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..inputs import limits
 from .bulk import BulkError
 from .free_format import read_free_modes
 from .nastran import read_f06, read_op4
@@ -337,6 +338,25 @@ class _Structure:
     labels: list = None     # parameter labels (model file names)
 
 
+#: Gust stations of an import unless asked otherwise: ``'auto'``, :func:`auto_gust_stations`.
+GUST_STATIONS = 'auto'
+
+
+def auto_gust_stations(boxes, reference_length, k_max):
+    """The default number of gust stations: spaced at most ``pi b / k_max`` apart along the
+    flow, so that the phase lag left inside a station is at most half a wave at the highest
+    tabulated k (at least two stations, at most :data:`~aeroservo_sim.inputs.limits.
+    GUST_STATIONS`). The strut-braced wing: 22.6 m at k_max = 5, b = 4.92 m, 9 stations; its
+    2.5 g gust then comes within 3 % RMS of the frequency-domain reference at the tip, where one
+    fitted column was 14-19 % off (``test_frequency_reference``), and 4, 8 or 16 stations give
+    the same to 0.1 %.
+    """
+    x = boxes.collocation[:, 0]
+    span = float(x.max() - x.min())
+    n = int(np.ceil(k_max * span / (np.pi * reference_length))) + 1
+    return int(min(max(n, 2), limits.GUST_STATIONS))
+
+
 @dataclass
 class _Aerodynamics:
     """The doublet-lattice GAFs and their Roger fit, in the deck's units (stage 3)."""
@@ -358,10 +378,12 @@ class _Aerodynamics:
     verification: dict = None       # 'Qhh', 'Qhg' -> FitReport on the dense grid
     at_fitted: dict = None          # 'Qhh', 'Qhg' -> FitReport at the fitting frequencies
     request: object = None          # the RfaRequest the fits follow
+    stations: np.ndarray = None     # gust stations aft of the first (deck units), or None
+    x_ref: float = 0.0              # the gust's reference point along x (deck units)
 
 
 def import_zaero(deck_path, progress=None, bending_only=(), gap_fill=True, rfa=None, lags=None,
-                 free_terms=False, gust_lags=None):
+                 free_terms=False, gust_lags=None, gust_stations=GUST_STATIONS):
     """Read the deck and its files; compute the GAFs; return the model and its arrays.
 
     The stages, each a function: read the deck and its files (:func:`_read_sources`), the
@@ -393,6 +415,10 @@ def import_zaero(deck_path, progress=None, bending_only=(), gap_fill=True, rfa=N
         Fit A1 and A2 of Q_hh where the deck's APCONST holds them at zero.
     gust_lags : int, optional
         Roger: lag roots of the gust column's own (default AEROLAG's, shared with Q_hh).
+    gust_stations : int or 'auto'
+        Split the gust column into this many stations along the flow, each fed the gust with
+        its own delay (:mod:`aeroservo_sim.model.gust_stations`; default ``'auto'``,
+        :func:`auto_gust_stations`); 0: one fitted column, its phase lag inside the fit.
 
     Returns
     -------
@@ -409,8 +435,8 @@ def import_zaero(deck_path, progress=None, bending_only=(), gap_fill=True, rfa=N
     st = _structure(src, deck_path)
     timings['structure_s'] = time.perf_counter() - t1
     aero = _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill,
-                         (rfa, lags, free_terms, gust_lags))
-    sections = _sections(src, st)
+                         (rfa, lags, free_terms, gust_lags), gust_stations)
+    sections = _sections(src, st, aero.x_ref)
     arrays = _arrays(src, st, aero, sections, deck_path)
     model = _model(deck_path, src, st, aero, sections)
     report = _report(deck_path, src, st, aero, sections, bending_only)
@@ -450,6 +476,9 @@ def _read_sources(deck_path):
         c = probe.unsupported_splines[0]
         raise BulkError(f'{c.name} is not supported by this importer '
                         f'({NOT_SUPPORTED[c.name]})', c.source, c.where(1))
+    for f in probe.cpfact:                # a CPFACT form the importer does not apply
+        if isinstance(f, BulkError):
+            raise f
     _mkaeroz(probe)                       # a supersonic deck stops before its modal file
     probe.first('FIXMDEN')                # the flight condition (a trim-only deck has none)
     for key in ('FEM', 'MATRIX'):         # every file the deck assigns, before reading any
@@ -661,7 +690,7 @@ def _mkaeroz(deck):
 
 
 def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
-                  rfa=(None, None, False, None)):
+                  rfa=(None, None, False, None), gust_stations=0):
     """Stage 3: the doublet-lattice AIC of the CAERO7 boxes at the MKAEROZ Mach number and
     reduced frequencies (plus k = 0, plus the points :func:`~aeroservo_sim.aero.verification.
     fill_gaps` adds in the list's gaps unless ``gap_fill`` is False), the splines, Q_hh(ik),
@@ -711,14 +740,34 @@ def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
     # rigid translations (the SUPORT plunge): zero eigenvalue, no rotation at any grid
     translations = [i for i in range(nm) if lam[i] == 0.0 and np.max(np.abs(
         phi.reshape(-1, 6, nm)[:, 3:, i])) < 1e-9 * np.max(np.abs(phi[:, i]))]
+    box_id = np.concatenate([m.wid + np.arange(m.n_boxes) for m in deck.macroelements])
+    w_fem, w_gust = (deck.pressure_weights(boxes, box_id, kind) if deck.cpfact else None
+                     for kind in ('FEM', 'GUST'))
     Qhh_all = generalized_forces(Qjj, k_all, b, boxes, H_load, H_col, D_col, phi,
-                                 translations=translations)
-    Qhg_all = gust_column(Qjj, k_all, b, boxes, H_load, phi, x0=0.0)
+                                 weights=w_fem, translations=translations)
+    stations = None
+    if gust_stations == 'auto':
+        gust_stations = auto_gust_stations(boxes, b, float(np.max(k_deck)))
+    if gust_stations:
+        from ..aero.gaf import gust_station_positions, station_columns
+        xs, nearest = gust_station_positions(boxes, gust_stations)
+        Qhg_all = station_columns(Qjj, k_all, b, boxes, H_load, phi, xs, nearest, w_gust)
+        stations = xs - xs[0]                       # deck units, aft of the first station
+    else:
+        Qhg_all = gust_column(Qjj, k_all, b, boxes, H_load, phi, x0=0.0, weights=w_gust)
     fitted, verify = where[:k.size], where[k.size:]
     Qhh, Qhg = Qhh_all[fitted], Qhg_all[fitted]
     timings['gaf_s'] = time.perf_counter() - t4
     t5 = time.perf_counter()
     request = rfa_request(deck, deck_path, kz, k, *rfa)
+    if stations is not None:
+        # a station's column has no delay to hide: exact where Q_hh is (its steady force), A1
+        # free (the noncirculatory force of a downwash that starts at once, where one column
+        # spread over the planform has none), A2 zero (a downwash has no p^2 force: a term
+        # there would make the acceleration jump with w_g'' where a 1-cosine gust begins)
+        from ..aero.rfa import Constraints
+        da0 = request.constraints.da[0] if request.constraints is not None else None
+        request.gust_constraints = Constraints(da0, 0, -1)
     roots = request.roots
     try:
         fit, fit_g = fit_forces(k, Qhh, Qhg, roots, request.method, request.constraints,
@@ -735,7 +784,8 @@ def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
                  'Qhg': verify_fit(fit_g, k, Qhg, name='Q_hG (gust)')}
     timings['verify_s'] = time.perf_counter() - t6
     return _Aerodynamics(mach, k, b, boxes, Qhh, Qhg, roots, fit, fit_g, k_deck, k_added,
-                         k_verify, Qhh_verify, Qhg_verify, verification, at_fitted, request)
+                         k_verify, Qhh_verify, Qhg_verify, verification, at_fitted, request,
+                         stations, float(xs[0]) if stations is not None else 0.0)
 
 
 #: Reduced frequencies of the dense verification grid (geometric over the deck's range).
@@ -835,9 +885,10 @@ def _box_plane(boxes, mask):
     return CoordinateSystem(0, boxes.load[mask][0], np.array([x, np.cross(z, x), z]))
 
 
-def _sections(src, st):
-    """Stage 4: the flight condition of ``FIXMDEN`` (its own units), the trim cases, the gust,
-    the outputs and the divergence limits, each with the arrays it adds (in SI).
+def _sections(src, st, x_ref=0.0):
+    """Stage 4: the flight condition of ``FIXMDEN`` (its own units), the trim cases, the gust
+    (its delay counted at the gust's reference point ``x_ref``, deck units), the outputs and
+    the divergence limits, each with the arrays it adds (in SI).
     """
     deck, units, grids, phi = src.deck, src.units, src.grids, src.phi
     fix = deck.first('FIXMDEN')
@@ -848,7 +899,7 @@ def _sections(src, st):
     mgh = next((m for n_, (p_, m) in src.matrices.items()
                 if m.shape == (grids.n_dof, phi.shape[1])), None)
     trim, gravity_note = _trim_section(deck, grids, phi, mgh, units, src.gm)
-    gust = _gust_section(deck, units, speeds)
+    gust = _gust_section(deck, units, speeds, x_ref)
     outputs = _outputs(deck, grids, phi, st.KPhi, units, st.table)
     limits = _limits(grids, phi, src.f06.eigenvalues, units, deck)
     return {'density': float(fu.density_si(rho)),
@@ -900,7 +951,8 @@ def _arrays(src, st, aero, sections, deck_path):
     if k[0] != 0.0:
         raise BulkError('the tabulated forces need k = 0 for the steady column', deck_path,
                         'MKAEROZ')
-    arrays['aero_per_alpha'] = arrays['Qhg'][0, :, 0].real.copy()
+    # (of a gust split into stations: their sum, every station's phase 1 at k = 0)
+    arrays['aero_per_alpha'] = arrays['Qhg'][0].sum(axis=1).real.copy()
     arrays.update(sections['output_arrays'])
     return arrays
 
@@ -920,7 +972,9 @@ def _model(deck_path, src, st, aero, sections):
         'name': os.path.splitext(os.path.basename(deck_path))[0],
         'description': f'Imported from {os.path.basename(deck_path)} ({kind}) by '
                        f'aeroservo-sim import-zaero: {nm} modes of {fem_file}, doublet-lattice '
-                       f'GAFs at M = {aero.mach}, {aero.request.describe()}. SI units.',
+                       f'GAFs at M = {aero.mach}, {aero.request.describe()}'
+                       + (f', the gust in {aero.stations.size} stations' if aero.stations
+                          is not None else '') + '. SI units.',
         'coordinates': [{'name': n, 'unit': '-', 'description':
                          f'mode {modes[i]} of {fem_file} ({freqs[i]:.3f} Hz), {mass[i]} '
                          f'in {units.mass}-{units.length}'} for i, n in enumerate(names)],
@@ -946,6 +1000,9 @@ def _model(deck_path, src, st, aero, sections):
     }
     if not model['outputs']:
         del model['outputs']          # no MLDPRNT: the schema's default, every coordinate
+    if aero.stations is not None:
+        model['aerodynamics']['gust_stations'] = [float(units.length_si(x))
+                                                  for x in aero.stations]
     for (name, row, kind), bps, label in zip(st.params, _breakpoints(st, units), st.labels):
         model['nonlinear_parameters'].append({
             'name': label, 'unit': _PARAMETER_UNITS[kind], 'coefficients':
@@ -974,6 +1031,9 @@ def _report(deck_path, src, st, aero, sections, bending_only):
         'rfa': aero.request.describe(),
         'lag_states': int(aero.fit.n_lag_states + aero.fit_g.n_lag_states
                           if aero.request.method == 'roger' else aero.roots.size),
+        'gust': (f'{aero.stations.size} stations, {units.length_si(aero.stations[-1]):.3g} m '
+                 'from the first to the last, each fed its delay' if aero.stations is not None
+                 else 'one fitted column (its phase lag inside the fit)'),
         'rfa_max_element_error': float(aero.fit.element_error.max()),
         'rfa_gust_max_element_error': float(aero.fit_g.element_error.max()),
         'fit_verification': _fit_report(aero),
@@ -1059,17 +1119,17 @@ def _limits(grids, phi, eigenvalues, units, deck):
     some grid by a quarter of the reference span (REFB / 4) normal to the wing plane; none for
     rigid-body modes (a free plunge drifts after a gust without diverging).
     """
-    refb = deck.first('AEROZ').real(7, required=True)
     out = {}
     for i in range(phi.shape[1]):
         if eigenvalues[i] == 0.0:
             continue
+        refb = deck.first('AEROZ').real(7, required=True)   # (a rigid-body model needs none)
         t3 = max(abs((grids.basic_operator(g) @ phi[:, i])[2]) for g in grids.ids)
         out[f'mode{i + 1}'] = float(0.25 * refb / t3)
     return out
 
 
-def _gust_section(deck, units, speeds):
+def _gust_section(deck, units, speeds, x_ref=0.0):
     out = []
     for c in deck.all('DGUST'):
         kind = c.text(2)
@@ -1084,7 +1144,7 @@ def _gust_section(deck, units, speeds):
             'name': f'dgust{c.integer(1)}',
             'amplitude': float(units.velocity_si(wg_v * v)),
             'length': float(units.length_si(25.0 * refc)),
-            'delay': float(-x0 / v),
+            'delay': float((x_ref - x0) / v),       # X0: where the gust front starts
             'description': f'DGUST {c.integer(1)} OMCOS: LG = {lg}, WG/V = {wg_v}, X0 = {x0} '
                            f'{units.length} at V = {v} {units.length}/s; length taken as 25 '
                            f'REFC (the seed\'s 25-chord gust); see NOTES on LG'})

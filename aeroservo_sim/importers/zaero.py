@@ -155,6 +155,25 @@ class ZaeroDeck:
     nlfltr: list                 # NLFLTR cards; parsed by nonlinear_tables()
     case_control: list = field(default_factory=list)
     unsupported_splines: list = field(default_factory=list)   # cards of NOT_SUPPORTED
+    cpfact: list = field(default_factory=list)    # CPFACT as CpFactor (or why it is not read)
+
+    def pressure_weights(self, boxes, box_id, kind):
+        """The CPFACT factor of each box (1 where none applies) for the forces of ``kind``
+        (``'FEM'``: the structural modes', ``'GUST'``: the gust's).
+        """
+        w = np.ones(boxes.n)
+        for f in self.cpfact:
+            if isinstance(f, BulkError):
+                raise f
+            if f.kind != kind:
+                continue
+            for labels, ids in f.panels:
+                mask = boxes.select(labels)
+                if ids is not None:
+                    mask &= np.array([bool(lab in ids and b in ids[lab])
+                                      for lab, b in zip(boxes.label, box_id)])
+                w[mask] *= f.factor
+        return w
 
     def first(self, name, required=True):
         hits = [c for c in self.cards if c.name == name]
@@ -254,6 +273,51 @@ def _caero7(card, aefact):
     if not (rch > 0 and tch > 0):
         raise BulkError('chords must be > 0', card.source, card.where(12))
     return Macroelement(wid, label, root, rch, tip, tch, span, np.linspace(0.0, 1.0, nchord))
+
+
+@dataclass
+class CpFactor:
+    """A CPFACT card as the importer applies it: the boxes' pressures of ``kind`` (``FEM``,
+    the structural modes'; ``GUST``, the gust's) times ``factor`` at every Mach number and
+    reduced frequency, on the boxes of its panel lists (``(labels, ids or None)`` each).
+    """
+
+    kind: str
+    factor: float
+    panels: list
+
+
+def _cpfact(c, panlst):
+    """CPFACT (SETID, IDMK, SYM, ALL, FEM or GUST, ALL, real and imaginary factor, then the
+    PANLST ids): the one form read, a real factor for all modes at all k; any other names
+    its field.
+    """
+    kind = c.text(5).upper()
+    if kind not in ('FEM', 'GUST'):
+        raise BulkError(f"CPFACT: only the FEM and GUST forms are read, got {c.text(5)!r}",
+                        c.source, c.where(5))
+    for i in (4, 6):
+        if c.text(i).upper() != 'ALL':
+            raise BulkError(f"CPFACT: only ALL is read in field {i + 1}, got {c.text(i)!r}",
+                            c.source, c.where(i))
+    re_, im = c.real(7, 1.0), c.real(8, 0.0)
+    if im != 0.0:
+        raise BulkError(f'CPFACT: a complex factor ({re_:g}, {im:g}) is not applied (real '
+                        'factors only)', c.source, c.where(8))
+    panels = []
+    for i in range(9, len(c.fields) + 1):
+        if not c.raw(i):
+            continue
+        sid = c.integer(i)
+        if sid not in panlst:
+            raise BulkError(f'panel list (PANLST1/2/3) {sid} is not defined', c.source,
+                            c.where(i))
+        if isinstance(panlst[sid], BulkError):
+            raise panlst[sid]
+        panels.append(panlst[sid])
+    if not panels:
+        raise BulkError('CPFACT names no panel list', c.source, c.where(9))
+    return CpFactor(kind, re_, panels)
 
 
 def _panel_lists(cards, macros):
@@ -392,7 +456,7 @@ _TRANSONIC = 'transonic aerodynamics (ZTAIC, ZTRAN) are not available'
 #: Cards whose effect the imported model would lack: the importer refuses the deck at the
 #: first of them (one line naming the card and its line).
 NOT_SUPPORTED = {'SPLINE0': _SPLINES, 'BODY7': _BODIES, 'PBODY7': _BODIES,
-                 'CPFACT': _CORRECTIONS, 'WT1AJJ': _CORRECTIONS, 'WT2AJJ': _CORRECTIONS,
+                 'WT1AJJ': _CORRECTIONS, 'WT2AJJ': _CORRECTIONS,
                  'WTUCP': _CORRECTIONS, 'CELLWNG': _TRANSONIC, 'CELLBOX': _TRANSONIC,
                  'INPCFD': _TRANSONIC}
 
@@ -509,7 +573,7 @@ def read_deck(path, extra_cards=()):
     sets = dict(_set1(c) for c in cards if c.name == 'SET1')
     macros = [_caero7(c, aefact) for c in cards if c.name == 'CAERO7']
     panlst = _panel_lists(cards, macros)
-    splines, unsupported = [], []
+    splines, unsupported, cpfact = [], [], []
     for c in cards:
         if c.name in ('SPLINE1', 'SPLINE2', 'SPLINE3'):
             eid = c.integer(1, required=True)
@@ -545,6 +609,11 @@ def read_deck(path, extra_cards=()):
             labels, boxes = panlst[setk]
             splines.append(Spline(eid, 'rigid', labels, [gid], 0, boxes, 0.0,
                                   f'ATTACH (line {c.line})'))
+        elif c.name == 'CPFACT':
+            try:                  # (raised by the import, not by reading the deck's geometry)
+                cpfact.append(_cpfact(c, panlst))
+            except BulkError as exc:
+                cpfact.append(exc)
         elif c.name in NOT_SUPPORTED:
             unsupported.append(c)
     labels = {m.label for m in macros}
@@ -555,7 +624,7 @@ def read_deck(path, extra_cards=()):
                                 f'SPLINE {s.eid}')
     nl = [c for c in cards if c.name == 'NLFLTR']
     return ZaeroDeck(path, _assigns(executive, path), cards, systems, aefact, sets, macros,
-                     splines, _dmi(cards, path), nl, case, unsupported)
+                     splines, _dmi(cards, path), nl, case, unsupported, cpfact)
 
 
 def resolve(deck, filename):

@@ -87,6 +87,10 @@ COORDINATES = 500
 REGIONS = 1000
 #: Roger lag roots: 4 to 8 are usual; each adds n states.
 LAG_ROOTS = 32
+
+#: Stations of a gust split along the flow (``aerodynamics.gust_stations``): three inputs and
+#: (Roger) one lag state per root each.
+GUST_STATIONS = 64
 #: Reduced frequencies of a table or of ``rfa.n_k``: a Roger fit uses 10 to 100.
 #: D-E / E-D iterations of one minimum-state fit: each costs about 30 ms on a 15-mode model;
 #: ZAERO's examples ask for 100.

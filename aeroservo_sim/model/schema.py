@@ -32,6 +32,10 @@ duplicate keys, at most 16 MB) describes, in SI units:
     pitch only; its fit then holds A1 = A2 = 0 of the gust column unless
     ``rfa.gust_constraints`` says otherwise). ``rfa`` sets ``lag_roots``,
     ``k_max`` and ``n_k`` (Theodorsen only). ``type: none`` for a structure in vacuum.
+    Optional (tabulated): ``gust_stations``, the distances [m] aft of the gust's reference
+    point (first 0, non-decreasing) of the stations the gust column is split into, the table's
+    ``Qhg`` then one column per station (n_k, n, n_stations); each station's inputs are the
+    gust at its own delay, exactly (:mod:`aeroservo_sim.model.gust_stations`).
     Optional (tabulated): ``verification``, a table file with ``k_verify``, ``Qhh_verify``
     (and ``Qhg_verify``) on a dense grid, against which the fits are verified at load time
     (:func:`aeroservo_sim.aero.verification.verify_fit`; not part of the content hash: it
@@ -523,7 +527,7 @@ def _limits(r, lraw, names):
 def _check_database_size(r, n, aero, inputs, outputs, regions):
     """Refuse a model whose run-time database of one airspeed would not fit in memory."""
     states = 2 * n + aero.n_lag_states
-    n_in = len(inputs) + (3 if aero.has_gust else 0)
+    n_in = len(inputs) + 3 * aero.n_gust_columns
     per_region = 2 * states * (states + n_in + 1) + len(outputs) * (states + n_in + 1)
     nbytes = 8 * len(regions) * per_region
     if nbytes > limits.DATABASE_BYTES_PER_SPEED:
@@ -656,7 +660,8 @@ def _aerodynamics(r, a, names, base_dir):
     from ..aero.rfa import default_lag_roots
     r.mapping(a, 'aerodynamics', allowed={'type', 'semichord', 'elastic_axis', 'hinge', 'dofs',
                                           'gust', 'gust_model', 'rfa', 'file',
-                                          'reference_length', 'verification', 'fit_report'})
+                                          'reference_length', 'verification', 'fit_report',
+                                          'gust_stations'})
     kind = a.get('type', 'none')
     if kind == 'none':
         return Aerodynamics('none', 1.0), b''
@@ -668,10 +673,12 @@ def _aerodynamics(r, a, names, base_dir):
     if 'gust_model' in a and kind != 'theodorsen':
         r.fail('aerodynamics.gust_model', 'needs type: theodorsen (a table brings its own gust '
                                           'column)')
+    stations = _gust_stations(r, a, kind)
     if kind == 'theodorsen':
         k, Q, Qg, ref, k_max = _theodorsen_table(r, a, rfa_cfg, names)
     elif kind == 'tabulated':
-        k, Q, Qg, ref, k_max, extra = _tabulated_table(r, a, names, base_dir)
+        k, Q, Qg, ref, k_max, extra = _tabulated_table(r, a, names, base_dir,
+                                                       1 if stations is None else stations.size)
     else:
         r.fail('aerodynamics.type', f"must be 'theodorsen', 'tabulated' or 'none', got {kind!r}")
     if 'lag_roots' in rfa_cfg:
@@ -711,7 +718,30 @@ def _aerodynamics(r, a, names, base_dir):
         settings['gust_constraints'] = gust_constraints.as_dict()
     if gust_roots is not None:
         settings['gust_lag_roots'] = list(map(float, gust_roots))
-    return Aerodynamics(kind, ref, rfa, rfa_g, k, Q, Qg, settings, method), extra
+    aero = Aerodynamics(kind, ref, rfa, rfa_g, k, Q, Qg, settings, method)
+    aero.gust_stations = stations if gust else None
+    return aero, extra
+
+
+def _gust_stations(r, a, kind):
+    """``aerodynamics.gust_stations``: the distances [m] aft of the gust's reference point of
+    the stations the table's gust columns belong to (first 0, non-decreasing), or None.
+    """
+    if 'gust_stations' not in a:
+        return None
+    field_ = 'aerodynamics.gust_stations'
+    if kind != 'tabulated':
+        r.fail(field_, 'needs type: tabulated (a table with one gust column per station)')
+    if not a.get('gust', False):
+        r.fail(field_, 'needs gust: true')
+    raw = a['gust_stations']
+    if isinstance(raw, list) and len(raw) > limits.GUST_STATIONS:
+        r.fail(field_, f'has {len(raw)} stations; at most {limits.GUST_STATIONS}')
+    x = r.vector(raw, field_)
+    if x.size == 0 or x[0] != 0.0 or np.any(np.diff(x) < 0):
+        r.fail(field_, 'must start at 0 (the reference point) and not decrease, got '
+                       f'{x.tolist()}')
+    return x
 
 
 def _rfa_choice(r, cfg):
@@ -766,7 +796,8 @@ def _verification(r, a, aero, names, base_dir):
     path = os.path.join(base_dir, r.text(a['verification'], 'aerodynamics.verification'))
     try:
         k, Q, Qg, _ = _read_gaf_table(path, len(names),
-                                      ('k_verify', 'Qhh_verify', 'Qhg_verify'))
+                                      ('k_verify', 'Qhh_verify', 'Qhg_verify'),
+                                      max(aero.n_gust_columns, 1))
     except ModelError as exc:
         r.fail('aerodynamics.verification', str(exc))
     aero.verify_k, aero.verify_Q, aero.verify_Qg = k, Q, Qg
@@ -840,7 +871,7 @@ def _theodorsen_table(r, a, rfa_cfg, names):
     return k, Q, Qg, b, k_max
 
 
-def _tabulated_table(r, a, names, base_dir):
+def _tabulated_table(r, a, names, base_dir, gust_columns=1):
     """``type: tabulated``: the forces of a table file (:func:`_read_gaf_table`).
 
     Returns ``(k, Q, Qg, reference_length, k_max, file_bytes)``; ``Qg`` None without a gust
@@ -850,19 +881,20 @@ def _tabulated_table(r, a, names, base_dir):
     ref = r.number(a['reference_length'], 'aerodynamics.reference_length', positive=True)
     path = os.path.join(base_dir, r.text(a['file'], 'aerodynamics.file'))
     try:
-        k, Q, Qg, extra = _read_gaf_table(path, len(names))
+        k, Q, Qg, extra = _read_gaf_table(path, len(names), gust_columns=gust_columns)
     except ModelError as exc:     # name the model file and field, then the table's problem
         r.fail('aerodynamics.file', str(exc))
     return k, Q, Qg, ref, float(k[-1]), extra
 
 
-def _read_gaf_table(path, n, names=('k', 'Qhh', 'Qhg')):
+def _read_gaf_table(path, n, names=('k', 'Qhh', 'Qhg'), gust_columns=1):
     """Read a tabulated GAF file: .npz / .mat (keys k, Qhh, Qhg) or .yaml (real/imag lists);
     ``names`` other keys for the three (the verification table's ``k_verify`` ...).
 
     Every array is checked before it is used: numbers (not text, records or a MATLAB cell
     array), finite, ``k`` a non-empty vector of at most ``REDUCED_FREQUENCIES`` values,
-    ``Qhh`` exactly (n_k, n, n) and ``Qhg`` exactly (n_k, n, 1); only a .mat file may hold
+    ``Qhh`` exactly (n_k, n, n) and ``Qhg`` exactly (n_k, n, gust_columns) (one column, or one
+    per gust station); only a .mat file may hold
     ``k`` as a 1 x n_k or n_k x 1 matrix and ``Qhg`` as (n_k, n) (MATLAB has no 1-D arrays and
     drops trailing singleton dimensions).
     """
@@ -907,7 +939,7 @@ def _read_gaf_table(path, n, names=('k', 'Qhh', 'Qhg')):
         raise ModelError(f'has {k.size} reduced frequencies; at most '
                          f'{limits.REDUCED_FREQUENCIES}', path, label['k'])
     Q = _table_shape(data['Qhh'], (k.size, n, n), path, label['Qhh'], matlab)
-    Qg = (_table_shape(data['Qhg'], (k.size, n, 1), path, label['Qhg'], matlab)
+    Qg = (_table_shape(data['Qhg'], (k.size, n, gust_columns), path, label['Qhg'], matlab)
           if 'Qhg' in data else None)
     for key, arr in (('k', k), ('Qhh', Q), ('Qhg', Qg)):
         if arr is not None and not np.all(np.isfinite(arr)):

@@ -10,9 +10,11 @@ become ``x' = A x + B u + c`` with the states
     x = [xi, xi', x_1 ... x_nlag, g_1 ... g_nlag]
 
 where the aerodynamic lag states obey ``x_j' = xi' - (gamma_j U / b) x_j`` (n each) and, with
-a gust column, ``g_j' = w_g'/U - (gamma_j U / b) g_j`` (one each). The inputs are
-``u = [u_f (external forces), w_g, w_g', w_g'']`` and the affine term c carries the region's
-offset force (e.g. the freeplay offset moment). Outputs ``y = C x + D u + y0``.
+a gust column, ``g_j' = w_g'/U - (gamma_j U / b) g_j`` (one each; one per root and station for
+a gust split into stations). The inputs are ``u = [u_f (external forces), w_g, w_g', w_g'']``
+(three per station, each at its delay: :mod:`aeroservo_sim.model.gust_stations`) and the
+affine term c carries the region's offset force (e.g. the freeplay offset moment). Outputs
+``y = C x + D u + y0``.
 
 References
 ----------
@@ -59,7 +61,8 @@ def input_names(model):
     """Names of the inputs: external forces, then gust velocity and its two derivatives."""
     names = [i.name for i in model.inputs]
     if model.aero.has_gust:
-        names += ['gust_velocity', 'gust_velocity_dot', 'gust_velocity_ddot']
+        from .gust_stations import gust_input_names
+        names += gust_input_names(model.aero.n_gust_columns)
     return names
 
 
@@ -169,7 +172,8 @@ def _region_system(model, speed, ridx, terms):
     Minv = np.linalg.inv(Mbar)
     ns = 2 * n + na
     nf = len(model.inputs)
-    nu = nf + (3 if gust else 0)
+    ng = aero.n_gust_columns                    # one per station, or the fitted column
+    nu = nf + 3 * ng
     A = np.zeros((ns, ns))
     Bm = np.zeros((ns, nu))
     c = np.zeros(ns)
@@ -185,9 +189,11 @@ def _region_system(model, speed, ridx, terms):
         acc_u[:, i] = Minv @ inp.force
     if gust:
         gq = q / speed                          # force per unit w_g (m/s)
-        acc_u[:, nf] = Minv @ (gq * G[0])
-        acc_u[:, nf + 1] = Minv @ (gq * (b / speed) * G[1])
-        acc_u[:, nf + 2] = Minv @ (gq * (b / speed) ** 2 * G[2])
+        for j in range(ng):                     # station j's w_g, w_g', w_g'' (its delay's)
+            col = nf + 3 * j
+            acc_u[:, col] = Minv @ (gq * G[0][:, j])
+            acc_u[:, col + 1] = Minv @ (gq * (b / speed) * G[1][:, j])
+            acc_u[:, col + 2] = Minv @ (gq * (b / speed) ** 2 * G[2][:, j])
     A[n:2 * n] = acc
     Bm[n:2 * n] = acc_u
     acc_c = Minv @ reg.offset_force
@@ -197,7 +203,7 @@ def _region_system(model, speed, ridx, terms):
     A[lags, n:2 * n] = E_h
     A[lags, lags] = np.diag(-roots * speed / b)
     if gust:
-        Bm[lags, nf + 1] = E_g / speed
+        Bm[lags, nf + 1:nf + 3 * ng:3] = E_g / speed
     C, D, y0 = _outputs(model, reg, acc, acc_u, acc_c, ns, nu)
     return ContinuousSystem(A, Bm, c, C, D, y0, terms.Cv, terms.states, terms.inputs,
                             terms.outputs, float(speed), reg.name)

@@ -161,6 +161,13 @@ class Aerodynamics:
     verification : dict
         ``'Qhh'`` / ``'Qhg'`` -> :class:`~aeroservo_sim.aero.verification.FitReport` of the
         fits this model built, against the verification table, computed at load time.
+    gust_stations : ndarray or None
+        ``aerodynamics.gust_stations``: the distances [m] aft of the gust's reference point
+        (the first, 0) of the stations the gust column is split into, one column of the table
+        each (the forces of the boxes nearest that station, with their phase relative to it).
+        Station j meets the gust ``x_j / U`` later: the inputs of the gust are then three per
+        station, each the gust at its own delay (:mod:`aeroservo_sim.model.gust_stations`).
+        None: one fitted gust column, its phase lag inside the fit.
     """
 
     kind: str
@@ -177,6 +184,7 @@ class Aerodynamics:
     verify_Qg: np.ndarray = None
     fit_report: dict = field(default_factory=dict)
     verification: dict = field(default_factory=dict)
+    gust_stations: np.ndarray = None
 
     @property
     def fit_warnings(self):
@@ -197,6 +205,13 @@ class Aerodynamics:
         """Whether the model has the gust input."""
         return self.rfa_gust is not None
 
+    @property
+    def n_gust_columns(self):
+        """Columns of the gust (one per station; 1 for a fitted column; 0 without)."""
+        if not self.has_gust:
+            return 0
+        return 1 if self.gust_stations is None else len(self.gust_stations)
+
     def rational_form(self):
         """The fit in state-space form, Roger's and the minimum-state alike.
 
@@ -204,30 +219,30 @@ class Aerodynamics:
         -------
         A_hh : ndarray (3, n, n)
             A0, A1, A2 of Q_hh.
-        A_hg : ndarray (3, n) or None
-            Those of the gust column.
+        A_hg : ndarray (3, n, n_g) or None
+            Those of the gust's columns (:attr:`n_gust_columns`: one, or one per station).
         roots : ndarray (n_a,)
             The lag root of each aerodynamic lag state.
         D : ndarray (n, n_a)
             ``Q(p) = A0 + A1 p + A2 p^2 + D (p I - R)^-1 [E_h  E_g] p``, ``R = -diag(roots)``.
         E_h : ndarray (n_a, n)
-        E_g : ndarray (n_a,) or None
+        E_g : ndarray (n_a, n_g) or None
         """
         if self.method == 'minimum-state':
             whole = self.rfa.fit
             n = self.rfa.terms.shape[2]
             roots, D, E = whole.lag_form()
             gust = self.has_gust
-            return (whole.A[:, :, :n], whole.A[:, :, n] if gust else None, roots, D,
-                    E[:, :n], E[:, n] if gust else None)
+            return (whole.A[:, :, :n], whole.A[:, :, n:] if gust else None, roots, D,
+                    E[:, :n], E[:, n:] if gust else None)
         rh, Dh, Eh = self.rfa.lag_form()
         n = Dh.shape[0]
         if not self.has_gust:
             return self.rfa.terms, None, rh, Dh, Eh, None
         rg, Dg, Eg = self.rfa_gust.lag_form()
         E_h = np.concatenate([Eh, np.zeros((rg.size, n))])
-        E_g = np.concatenate([np.zeros(rh.size), Eg[:, 0]])
-        return (self.rfa.terms, self.rfa_gust.terms[:, :, 0], np.concatenate([rh, rg]),
+        E_g = np.concatenate([np.zeros((rh.size, Eg.shape[1])), Eg])
+        return (self.rfa.terms, self.rfa_gust.terms, np.concatenate([rh, rg]),
                 np.concatenate([Dh, Dg], axis=1), E_h, E_g)
 
     @property
@@ -249,7 +264,10 @@ class Aerodynamics:
             return [f'lag{a}' for a in range(self.n_lag_states)]
         out = [f'lag{j}_{q}' for j in range(self.lag_roots.size) for q in coordinates]
         if self.has_gust:
-            out += [f'lag{j}_gust' for j in range(self.rfa_gust.lag_roots.size)]
+            suffix = [''] if self.gust_stations is None else \
+                [str(s) for s in range(len(self.gust_stations))]
+            out += [f'lag{j}_gust{s}' for j in range(self.rfa_gust.lag_roots.size)
+                    for s in suffix]
         return out
 
 

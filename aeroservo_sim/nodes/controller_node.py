@@ -38,6 +38,7 @@ from . import qos
 from ..runtime.cdr import ArrayEncoder, ArrayReader
 from .arrays import all_finite
 from .params import apply_node_scheduling, declare_all
+from .run_services import RunServices
 from .spin import ends_quietly, run_node
 
 __all__ = ['ControllerNode', 'main']
@@ -71,7 +72,10 @@ class ControllerNode(Node):
         self._awaited = set(spec['wait_for_readers']) - {''}
         self._runs = RunFilter(p['run_id'])      # the run this controller follows
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA_READER)
-        self.create_service(Trigger, '~/reset', self._srv_reset)
+        # ~/run_<id>/reset (RunServices): bound now for a given run, else when the plant's run
+        # is heard (the parameters are rclpy's: read-only all, nothing to steer)
+        self._run_services = RunServices(self, {'reset': (Trigger, self._srv_reset)})
+        self._run_services.bind(p['run_id'], True)
 
     def _on_info(self, msg):
         try:
@@ -91,6 +95,7 @@ class ControllerNode(Node):
                 f'{self._runs.run_id!r}; {self._runs.foreign} ignored)',
                 throttle_duration_sec=1.0)
             return
+        self._run_services.bind(self._runs.run_id, self._runs.fixed)
         if reliability != self._reliability:   # the plant's QoS: a mismatch would not match
             if self._sub is not None:
                 self.destroy_subscription(self._sub)

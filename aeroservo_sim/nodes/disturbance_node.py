@@ -9,8 +9,8 @@ Two ways to deliver them (parameter ``delivery``):
     :func:`aeroservo_sim.engine.disturbances.disturbance_from_dict`), and the plant evaluates
     them at each step's midpoint exactly as ``simulate`` does: deterministic in every mode, a
     lockstep run with a gust is the offline run bit for bit, and a realtime plant gets them
-    without a transport delay. ``~/fire_gust`` adds a 1-cosine gust from the current sim time and
-    publishes the schedule again.
+    without a transport delay. ``~/run_<id>/fire_gust`` adds a 1-cosine gust from the current
+    sim time and publishes the schedule again.
 ``stream``
     On every ``/clock`` message (the plant's sim time in lockstep and freerun mode; with
     ``use_sim_time`` false and a realtime plant, a wall-clock timer at ``rate``) it evaluates
@@ -32,6 +32,7 @@ from ..runtime.runs import RunFilter
 from . import qos
 from .arrays import make_array
 from .params import declare_all
+from .run_services import RunServices
 from .spin import run_node
 
 __all__ = ['DisturbanceNode', 'main']
@@ -58,7 +59,10 @@ class DisturbanceNode(Node):
         self.pub_schedule = self.create_publisher(String, p['schedule_topic'], qos.METADATA)
         self.create_subscription(Clock, '/clock', self._on_clock, qos.CLOCK)
         self.create_subscription(String, p['info_topic'], self._on_info, qos.METADATA_READER)
-        self.create_service(Trigger, '~/fire_gust', self._srv_fire)
+        # ~/run_<id>/fire_gust (RunServices): bound now for a given run, else when the plant's
+        # run is heard (the parameters are rclpy's: read-only all, nothing to steer)
+        self._run_services = RunServices(self, {'fire_gust': (Trigger, self._srv_fire)})
+        self._run_services.bind(p['run_id'], True)
         self._seen_clock = False
         if self.schedule and not self._needs_inputs():
             self._publish_schedule()
@@ -137,6 +141,7 @@ class DisturbanceNode(Node):
             self.get_logger().warning(f'ignored the plant_info of another run '
                                       f'({info.get("run_id")!r})', throttle_duration_sec=1.0)
             return
+        self._run_services.bind(self._runs.run_id, self._runs.fixed)
         self.inputs = inputs
         if self.params['speed'] == 0 and speed > 0:
             self.speed = speed                           # the plant's airspeed

@@ -53,6 +53,7 @@ from .arrays import all_finite
 from .params import apply_node_scheduling, declare_all
 from .plant_drivers import make_driver
 from .plant_publishers import PlantPublishers
+from .run_services import RunServices
 from .spin import ends_quietly, run_node
 
 __all__ = ['PlantNode', 'main']
@@ -70,9 +71,19 @@ class PlantNode(LifecycleNode):
     """
 
     def __init__(self, **kwargs):
-        super().__init__('plant_node', **kwargs)
+        # the parameter services are RunServices': the ones that set under the run's name
+        super().__init__('plant_node', start_parameter_services=False, **kwargs)
+        self.refused = {}                  # calls of the plain services refused (a run's)
+        self._parameter_services = RunServices(self, parameters=True, refused=self.refused)
+        self._controls = None              # pause, step, reset (RunServices, configure)
         # -- parameters ---------------------------------------------------------------------
         self.cfg = PlantConfig.from_values(declare_all(self, PLANT))
+        self._parameter_services.bind(self.cfg.run_id, True)   # (none given: at configure)
+        # a run's plain plant (lifecycle: false, run_id given) configures and activates
+        # itself: a transition asked of it from outside is refused, as its plain services are
+        change_state = getattr(self, '_service_change_state', None)
+        if change_state is not None and not self.cfg.lifecycle and self.cfg.run_id:
+            change_state.callback = self._refuse_transition
         self.core = None
         self.out = None                    # the publishers (PlantPublishers)
         self.driver = None                 # the stepping driver of the mode
@@ -178,6 +189,9 @@ class PlantNode(LifecycleNode):
         if self.driver is not None:
             self.driver.stop()
         with self.lock:
+            if self._controls is not None:
+                self._controls.close()
+                self._controls = None
             for kind, entity in reversed(self._entities):
                 try:
                     if kind == 'timer':
@@ -222,9 +236,13 @@ class PlantNode(LifecycleNode):
                                            qos_overriding_options=override()))
         self._own(self.create_subscription(String, t['schedule_topic'], self._on_schedule,
                                            qos.METADATA_READER, raw=True))
-        self._own(self.create_service(Trigger, '~/reset', self._srv_reset))
-        self._own(self.create_service(SetBool, '~/pause', self._srv_pause))
-        self._own(self.create_service(Trigger, '~/step', self._srv_step))
+        # under the run's name (~/run_<id>/pause); the plain ones refuse in a given run
+        self._controls = RunServices(self, {'reset': (Trigger, self._srv_reset),
+                                            'pause': (SetBool, self._srv_pause),
+                                            'step': (Trigger, self._srv_step)},
+                                     refused=self.refused)
+        self._controls.bind(self.core.run_id, bool(cfg.run_id))
+        self._parameter_services.bind(self.core.run_id, bool(cfg.run_id))
 
     def destroy_node(self):
         driver = getattr(self, 'driver', None)     # (also after a failed __init__)
@@ -238,6 +256,7 @@ class PlantNode(LifecycleNode):
         command-age statistics).
         """
         extra = self.protocol.counters()
+        extra['refused_calls'] = dict(self.refused)     # plain service names, refused
         if self.lockstep:
             extra['reader_waits'] = self.reader_wait.counters()
         return self.core.status(extra, window)
@@ -416,6 +435,18 @@ class PlantNode(LifecycleNode):
                             'max_timeouts'):
                         setattr(self.protocol, prm.name, prm.value)
             return SetParametersResult(successful=True)
+
+    def _refuse_transition(self, request, response):
+        """``change_state`` of a run's plain plant: refused, counted and named."""
+        name = f'{self.get_fully_qualified_name()}/change_state'
+        self.refused[name] = self.refused.get(name, 0) + 1
+        transition = request.transition.label or request.transition.id
+        self.get_logger().warning(
+            f'refused the lifecycle transition {transition!r} ({name}): a plant of run '
+            f'{self.cfg.run_id} with lifecycle: false starts and stops itself '
+            f'({self.refused[name]} refused)', throttle_duration_sec=1.0)
+        response.success = False
+        return response
 
     def _srv_reset(self, request, response):
         with self.lock:

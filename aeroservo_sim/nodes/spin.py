@@ -4,8 +4,11 @@ Signals work through rclpy's handlers, which ``rclpy.init`` installs for the def
 only (the factory form of :func:`spin` uses it); don't replace them with ``signal.signal``.
 The rclpy differences between ROS 2 distributions are in :mod:`.compat`.
 """
+import contextlib
+import faulthandler
 import functools
 import os
+import signal
 import sys
 import threading
 
@@ -28,9 +31,17 @@ EXECUTOR_ENV = 'AEROSERVO_EXECUTOR'
 # rclpy 9.1 (Kilted); spinning in slices of this length avoids both (see docs/ros_notes.md).
 _SPIN_SLICE = 0.5
 
-#: Seconds the DDS teardown of an ended node may take before the process exits without it
-#: (the launcher waits 10 s after SIGINT before it escalates).
+#: Seconds each part of an ended node's teardown (the executor's shutdown, the DDS teardown
+#: of its nodes) may take before the process exits without it, with the node's own status
+#: (the launcher waits :data:`~aeroservo_sim.graph.launcher.STOP_GRACE_S` after SIGINT before
+#: it escalates).
 TEARDOWN_LIMIT_S = 5.0
+
+#: Seconds after :data:`TEARDOWN_LIMIT_S` at which a teardown that holds the GIL (a call into
+#: rclpy or the RMW that blocks without releasing it: the watchdog thread can then never run)
+#: is ended by faulthandler's own thread instead: every thread's Python stack to the node's
+#: log, then exit status 1.
+TEARDOWN_BACKSTOP_S = 2.0
 
 
 def make_executor(context=None, kind=None):
@@ -101,7 +112,7 @@ def spin(node_or_nodes, *, args=None, executor=None):
 
 
 def _tear_down(nodes, limit=None):
-    """Destroy the nodes after their spin, under a watchdog.
+    """Destroy the nodes after their spin, under a watchdog (:func:`_bounded`).
 
     A node's own closing (``close()``: the recorder's bag) runs first and in full. The DDS
     teardown that follows can, rarely, hang when peers leave the graph at the same moment
@@ -116,23 +127,52 @@ def _tear_down(nodes, limit=None):
             close()
     code = getattr(nodes[0], 'exit_code', 0) if nodes else 0
     name = _name_of(nodes[0]) if nodes else 'node'
+    startup.mark('node', 'teardown')
+    try:
+        with _bounded(name, 'the DDS teardown', code, limit):
+            for node in nodes:
+                node.destroy_node()
+    finally:
+        startup.mark('node', 'torn down')
+
+
+@contextlib.contextmanager
+def _bounded(name, what, code, limit=None):
+    """Run the block under a watchdog: after ``limit`` s (:data:`TEARDOWN_LIMIT_S`) the
+    process says so on stderr and exits with ``code`` (the node's own status: its run is
+    over, nothing is left to lose).
+
+    The watchdog is a Python thread, which needs the GIL: a call that blocks in C++ holding it
+    would keep it from ever running (and a signal's Python handler too). So faulthandler's
+    watchdog, a thread of its own that needs no GIL, backs it up
+    :data:`TEARDOWN_BACKSTOP_S` later: every thread's stack to stderr (the node's log), exit
+    status 1.
+    """
+    limit = TEARDOWN_LIMIT_S if limit is None else limit
 
     def expire():
-        print(f'[{name}] the DDS teardown did not end within {limit:g} s: exiting without '
-              f'it (status {code})', file=sys.stderr, flush=True)
+        print(f'[{name}] {what} did not end within {limit:g} s: exiting without it '
+              f'(status {code})', file=sys.stderr, flush=True)
         os._exit(code)
-
-    limit = TEARDOWN_LIMIT_S if limit is None else limit
     watchdog = threading.Timer(limit, expire)
     watchdog.daemon = True
     watchdog.start()
-    startup.mark('node', 'teardown')
+    backstop = _arm_backstop(limit + TEARDOWN_BACKSTOP_S)
     try:
-        for node in nodes:
-            node.destroy_node()
+        yield
     finally:
         watchdog.cancel()
-        startup.mark('node', 'torn down')
+        if backstop:
+            faulthandler.cancel_dump_traceback_later()
+
+
+def _arm_backstop(seconds):
+    """Arm faulthandler's watchdog: after ``seconds`` every thread's stack to stderr, exit 1."""
+    try:
+        faulthandler.dump_traceback_later(seconds, exit=True, file=sys.stderr)
+        return True
+    except (ValueError, AttributeError, OSError, RuntimeError):   # no usable stderr
+        return False
 
 
 def _name_of(node):
@@ -175,23 +215,38 @@ def _spin_nodes(nodes, executor):
             raise
     finally:
         startup.mark('node', 'spin ended')
-        # Detach the nodes first: the EventsExecutor then clears the callbacks it set on
-        # their DDS entities while those still exist. Destroying entities whose callbacks are
-        # still armed races with late DDS events (a peer that died a moment ago) and can
-        # crash (ros2/rclpy#1644; seen once as a SIGSEGV in a recorder's destroy_node).
+        _shut_down_executor(executor, nodes)
+
+
+def _shut_down_executor(executor, nodes, limit=None):
+    """Detach the nodes and shut the executor down, bounded (:func:`_bounded`).
+
+    Detach the nodes first: the EventsExecutor then clears the callbacks it set on their DDS
+    entities while those still exist. Destroying entities whose callbacks are still armed
+    races with late DDS events (a peer that died a moment ago) and can crash
+    (ros2/rclpy#1644; seen once as a SIGSEGV in a recorder's destroy_node). The shutdown
+    waits for a callback in progress (``timeout_sec``: the limit), and clearing the
+    callbacks calls into the RMW, which can block when peers leave at the same moment: the
+    watchdog bounds both.
+    """
+    limit = TEARDOWN_LIMIT_S if limit is None else limit
+    name = _name_of(nodes[0])
+    with _bounded(name, 'the executor shutdown', getattr(nodes[0], 'exit_code', 0), limit):
         for node in nodes:
             try:
                 executor.remove_node(node)
             except Exception:  # noqa: BLE001 - already gone, or the context is down
                 pass
         try:
-            executor.shutdown()
+            if executor.shutdown(timeout_sec=limit) is False:
+                print(f'[{name}] executor shutdown: a callback still running after {limit:g} '
+                      's (left to the process exit)', file=sys.stderr, flush=True)
         except Exception as exc:  # noqa: BLE001 - the spin has ended; the node's work is done
             # (an executor that fails to clear a callback of an entity a late peer touched
             # must not turn a finished run into a failed one: the teardown watchdog still
             # bounds what follows; tested after a burst of parameter calls)
-            print(f'[{_name_of(nodes[0])}] executor shutdown: {exc!r} (ignored)',
-                  file=sys.stderr, flush=True)
+            print(f'[{name}] executor shutdown: {exc!r} (ignored)', file=sys.stderr,
+                  flush=True)
 
 
 def ends_quietly(callback):
@@ -211,16 +266,53 @@ def ends_quietly(callback):
     return wrapper
 
 
+def _interrupts_until_set_up():
+    """SIGINT raises KeyboardInterrupt until the returned event is set, then does nothing
+    at the Python level; returns the event.
+
+    rclpy's handler (installed by ``rclpy.init``, after this) shuts the context down, which
+    ends the spin, and then chains to the Python handler it found. Python's default raises
+    KeyboardInterrupt in the main thread at its next bytecode, wherever that is: late, under
+    load, that can be in the teardown after the spin, skipping the executor's shutdown (the
+    nodes then destroyed with the executor's callbacks still set on their entities: the race
+    of ros2/rclpy#1644) or cutting a node's close short. A node whose SIGINT handler is its
+    own (the recorder's no-op) keeps it.
+    """
+    set_up = threading.Event()
+    if signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        set_up.set()
+        return set_up
+
+    def on_sigint(signum, frame):
+        if not set_up.is_set():
+            raise KeyboardInterrupt
+    try:
+        signal.signal(signal.SIGINT, on_sigint)
+    except ValueError:             # not the main thread: leave Python's default
+        pass
+    return set_up
+
+
 def run_node(node_class, args=None):
     """``main()`` of a node: spin ``node_class`` until shutdown, then exit.
 
     A bad parameter or file (:class:`~aeroservo_sim.inputs.errors.InputError`) is reported in one
     line without a traceback and the process exits with status 2. A node ends its own run by
     setting ``exit_code`` and shutting its context down (never by raising in a callback).
+
+    SIGINT interrupts the node's set-up (KeyboardInterrupt, as Python's default handler: a
+    long database build or compilation ends at once); from the end of the set-up on it only
+    ends the spin (:func:`_interrupts_until_set_up`), and the teardown after it is bounded
+    (:data:`TEARDOWN_LIMIT_S`): the process exits by itself within the launcher's grace.
     """
     made = []
     who = node_class.__name__
     startup.mark(who, 'imported')
+    set_up = _interrupts_until_set_up()
+    try:       # the launcher's SIGUSR1 before it forces a node that did not stop: its stacks
+        faulthandler.register(signal.SIGUSR1, all_threads=True, file=sys.stderr)
+    except (ValueError, AttributeError, OSError, RuntimeError):
+        pass
 
     def factory():
         startup.mark(who, 'rclpy initialized')
@@ -232,6 +324,7 @@ def run_node(node_class, args=None):
             # rclpy 7 (Jazzy) raises it after shutting the context down: the node exists,
             # so it still gets its teardown (its close(): a recorder's bag); spin ends at once
             pass
+        set_up.set()
         return made[-1]
 
     try:

@@ -101,7 +101,13 @@ class PlantCore:
         self.has_gust = self.model.aero.has_gust
         self._u = np.zeros(self.n_inputs)          # the inputs, refilled every step
         self._u_control = self._u[:self.nc]
-        self._u_gust = self._u[self.nc:self.nc + 3]
+        ng = self.model.aero.n_gust_columns
+        self._u_gust = self._u[self.nc:self.nc + 3 * max(ng, 1)]
+        # a gust split into stations: the streamed gust delayed for each (gust_stations)
+        self._gust_line = None
+        self._gust_line_k = None
+        if self.model.aero.gust_stations is not None:
+            self._make_gust_line()
         self.command = np.zeros(self.nc)
         self.pilot = np.zeros(self.nc)
         self.gust = np.zeros(3)
@@ -150,16 +156,31 @@ class PlantCore:
         outputs see (the scheduled disturbances at t_k; :mod:`aeroservo_sim.engine.simulate`).
         """
         row = self._scheduled_row(where)
+        gust = self.gust if self._gust_line is None else self._station_gust()
         if row is None:
             np.add(self.command, self.pilot, out=self._u_control)
             if self.has_gust:
-                self._u_gust[:] = self.gust
+                self._u_gust[:] = gust
             return self._u
         np.add(row[:self.nc], self.command, out=self._u_control)
         self._u_control += self.pilot
         if self.has_gust:
-            np.add(row[self.nc:self.nc + 3], self.gust, out=self._u_gust)
+            np.add(row[self.nc:self.nc + self._u_gust.size], gust, out=self._u_gust)
         return self._u
+
+    def _make_gust_line(self):
+        from ..model.gust_stations import DelayLine, station_delays
+        self._gust_line = DelayLine(station_delays(self.model, self.sim.speed), self.config.dt)
+        self._gust_line_k = None
+
+    def _station_gust(self):
+        """The streamed gust at each station for the current step (pushed once per step:
+        the step's inputs and its outputs' see the same value).
+        """
+        if self._gust_line_k != self.sim.k:
+            self._gust_line_k = self.sim.k
+            self._gust_now = self._gust_line.push(self.gust).ravel()
+        return self._gust_now
 
     def set_schedule(self, specs):
         """Disturbances known in advance, as :func:`aeroservo_sim.engine.disturbances.
@@ -305,6 +326,9 @@ class PlantCore:
         self.sim.reset()
         self.y_next = None
         self.pause_at = None
+        if self._gust_line is not None:
+            self._gust_line.reset()
+            self._gust_line_k = None
         if self.changes:
             self.set_speed(self.start_speed)
             if self.on_change is not None:        # (the node's speed parameter follows)
@@ -355,6 +379,8 @@ class PlantCore:
             raise ValueError(f'airspeed must be > 0 m/s, got {speed}')
         self.sim.set_speed(speed)
         self.y_next = None                 # other sub-systems: other outputs
+        if self._gust_line is not None:    # other delays (the streamed gust's history restarts)
+            self._make_gust_line()
 
     # -- reports ----------------------------------------------------------------------------
     @property

@@ -20,6 +20,8 @@ Workers of a LocalCluster are spawned with glibc's malloc thresholds raised
 case cost a worker 1.5x its CPU time elsewhere, see :func:`_worker_malloc_environ`). Workers
 started by hand (``dask worker``) get the same speed with those two variables in their
 environment, e.g. ``MALLOC_MMAP_THRESHOLD_=67108864 MALLOC_TRIM_THRESHOLD_=268435456``.
+They also run without Dask's statistical profiler and with slower housekeeping timers
+(:data:`WORKER_CONFIG`: a tenth of a worker's CPU time went to its event loop otherwise).
 """
 import json
 import math
@@ -162,12 +164,26 @@ def make_client(scheduler=None, scheduler_file=None, workers=None,
     # (the workers' logs are silenced but for the critical: a case that fails comes back
     # through its future, and a worker shut down with the cluster after Ctrl-C logs the
     # broken heartbeat as an error with a traceback of no use to the user)
-    with dask.config.set({'distributed.nanny.pre-spawn-environ': _worker_malloc_environ()}):
+    with dask.config.set({'distributed.nanny.pre-spawn-environ': _worker_malloc_environ(),
+                          **WORKER_CONFIG}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address='127.0.0.1:0', silence_logs=logging.CRITICAL,
                                env=env)
     return Client(cluster, timeout=timeout), cluster
 
+
+#: Dask settings of the LocalCluster's processes (workers and nannies; the scheduler too): the
+#: statistical profiler off (it samples the running task's stack every 10 ms on the worker's
+#: event loop), the memory monitor every second instead of every 100 ms, the system monitor
+#: (the dashboard's CPU and network plots) every 2 s and the event loop's tick every second.
+#: Measured on the freeplay study, the worker's main thread used 0.29-0.42 s of CPU beside the
+#: task thread's 2.8-3.3 s with Dask's defaults, 0.12-0.19 s with these (session 10). Workers
+#: started by hand get the same with ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False``
+#: ``DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL=1s`` in their environment.
+WORKER_CONFIG = {'distributed.worker.profile.enabled': False,
+                 'distributed.worker.memory.monitor-interval': '1s',
+                 'distributed.admin.system-monitor.interval': '2s',
+                 'distributed.admin.tick.interval': '1s'}
 
 #: glibc's malloc thresholds in the LocalCluster's workers [bytes]: temporaries up to
 #: ``MMAP_THRESHOLD`` come from the heap, and up to ``TRIM_THRESHOLD`` of free memory stays
@@ -405,12 +421,7 @@ class StudyEngine:
         finally:
             self.store.write_part(buffer)
             if report.interrupted:
-                # cancelling running tasks makes distributed and tornado log the connections
-                # that break on the way: tracebacks of no use here (the user is told what
-                # was kept)
-                import logging
-                for name in ('distributed', 'tornado'):
-                    logging.getLogger(name).setLevel(logging.CRITICAL)
+                _silence_dask_logs()
             if futures:
                 try:
                     client.cancel(list(futures.values()))
@@ -422,6 +433,25 @@ class StudyEngine:
                     cluster.close()
             except Exception:  # pragma: no cover - shutting down after an interrupt
                 pass
+
+
+def _silence_dask_logs():
+    """Silence distributed's and tornado's loggers entirely, for the shutdown of an
+    interrupted study's cluster (and what is left of the process: their threads may still log
+    once the cluster is closed).
+
+    Cancelling running tasks and closing the client makes them log the connections that break
+    on the way: tracebacks of no use here (the user is told what was kept). Some of it is
+    logged as *critical* (the in-process scheduler's "Closed comm ... while trying to write",
+    with a traceback, when it reports to the client that has just closed: seen on a loaded
+    machine), so the level is above critical, on every logger of theirs that exists (one with
+    a level of its own does not follow its parent's).
+    """
+    import logging
+    names = [n for n in list(logging.root.manager.loggerDict)
+             if n.split('.')[0] in ('distributed', 'tornado')]
+    for name in {'distributed', 'tornado', *names}:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _client_versions():
