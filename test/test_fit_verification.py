@@ -137,11 +137,11 @@ def test_sbw_report_carries_the_dense_grid_and_the_gap_fill(imports):
     assert qd['worst_norm_error'] > 2 * qd['worst_norm_error_at_fitted_k']
     assert any(w.startswith('Q_hh fit') for w in deck_report['warnings'])
     assert 'warning: Q_hh fit' in imports['deck'][1]
-    # filled: the gap's misfit falls; the gust column's reach into the gap shrinks
+    # filled: the gap's misfit falls; the gust's stations fit within the threshold everywhere
+    # (one fitted column's reach into the gap shrank with the filling: 90 % off beyond it)
     gap = [x for x in fv['Qhh']['bad_k_ranges'] if x[0] < 0.5 and x[1] > 0.02]
     assert not gap or fv['Qhh']['worst_norm_error'] < qd['worst_norm_error']
-    assert (min(r[0] for r in fv['Qhg']['bad_k_ranges'] or [[np.inf]])
-            > min(r[0] for r in deck_report['Qhg']['bad_k_ranges']))
+    assert fv['Qhg']['bad_k_ranges'] == [] and fv['Qhg']['worst_norm_error'] < 0.05
     assert err.count('import-zaero: warning:') == len(fv['warnings'])
 
 
@@ -161,7 +161,7 @@ def test_sbw_model_file_holds_the_table_and_verifies_at_load(imports):
     model = load_model(str(path))
     a = model.aero
     assert a.verify_k.size == 41 and a.verify_Q.shape == (41, 15, 15)
-    assert a.verify_Qg.shape == (41, 15, 1)
+    assert a.verify_Qg.shape == (41, 15, a.n_gust_columns) and a.n_gust_columns == 9
     # the load-time verification is of the fits this model built, on the stored table
     again = verify_fit(a.rfa, a.verify_k, a.verify_Q)
     assert a.verification['Qhh'].worst == pytest.approx(again.worst)
@@ -189,4 +189,5 @@ def test_flutter_prints_the_fit_warnings(imports, capsys):
     assert lines[:len(expected)] == [f'warning: {w}' for w in expected]
     assert main(['flutter', '--model', str(d / 'sbw.yaml'), '--speeds', '150:250:3',
                  '--json']) == 0
-    assert json.loads(capsys.readouterr().out)['warnings'] == expected
+    # (the fit's warnings first, then the scan's: where the fit and p-k on the tables disagree)
+    assert json.loads(capsys.readouterr().out)['warnings'][:len(expected)] == expected
