@@ -347,9 +347,10 @@ def auto_gust_stations(boxes, reference_length, k_max):
     flow, so that the phase lag left inside a station is at most half a wave at the highest
     tabulated k.
 
-    At least two stations, at most ``limits.GUST_STATIONS``. The strut-braced wing: 22.6 m at k_max = 5, b = 4.92 m, 9 stations; its
-    2.5 g gust then comes within 3 % RMS of the frequency-domain reference at the tip, where one
-    fitted column was 14-19 % off (``test_frequency_reference``), and 4, 8 or 16 stations give
+    At least two stations, at most ``limits.GUST_STATIONS``. The strut-braced wing: 22.6 m at
+    k_max = 5, b = 4.92 m, 9 stations; its 2.5 g gust then comes within 3 % RMS of the
+    frequency-domain reference at the tip, where one fitted column was 14-19 % off
+    (``test_frequency_reference``), and 4, 8 or 16 stations give
     the same to 0.1 %.
     """
     x = boxes.collocation[:, 0]
