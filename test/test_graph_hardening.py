@@ -112,9 +112,16 @@ def test_a_complete_run_exits_0_after_a_burst_of_parameter_calls(tmp_path, mode)
         setting = probe.client(SetParameters, '/plant_node/set_parameters')
         bogus = Parameter(name='no_such_parameter',
                           value=ParameterValue(type=3, double_value=1.0))
+        # long enough that the probe finds the plant's services while it runs (a loaded
+        # fresh-clone run: a 3 s lockstep run, 1-2 s of wall time since the plant no longer
+        # waits a heartbeat at its end, was over before the probe discovered them)
         run = _start_run(tmp_path, '--domain', str(domain), '--mode', mode,
-                         '--duration', '3.0', '--json')
-        assert get.wait_for_service(timeout_sec=120), 'the plant never offered its services'
+                         '--duration', '30.0' if mode == 'lockstep' else '5.0', '--json')
+        found, t_found = False, time.monotonic() + 120
+        while not found and run.poll() is None and time.monotonic() < t_found:
+            found = get.wait_for_service(timeout_sec=0.5)
+        assert found, ('the plant never offered its services' if run.poll() is None else
+                       f'the run ended before its services were discovered: {run.returncode}')
         calls, t_end = 0, time.monotonic() + 240
         while run.poll() is None and time.monotonic() < t_end:
             for _ in range(20):
