@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..model.discretize import zoh
-from ..model.gust_stations import station_rows
+from ..model.gust_stations import station_delays, station_rows
 
 __all__ = ['OneMinusCosineGust', 'Turbulence', 'PilotInput', 'disturbance_from_dict',
            'PILOT_SHAPES', 'input_history']
@@ -294,20 +294,13 @@ def input_history(model, disturbances, t, input_names):
     airspeed, :mod:`aeroservo_sim.model.gust_stations`).
     """
     U = np.zeros((len(t), len(input_names)))
-    stations = model.aero.gust_stations
     for d in disturbances or []:
         if d.kind == 'gust':
             if 'gust_velocity' not in input_names:
                 raise ValueError('the model has no gust input (set aerodynamics.gust: true)')
             j = input_names.index('gust_velocity')
-            if stations is not None:
-                delays = np.asarray(stations, float) / d.speed
-                U[:, j:j + 3 * delays.size] += station_rows(d.sample, t, delays)
-                continue
-            w, wd, wdd = d.sample(t)
-            U[:, j] += w
-            U[:, j + 1] += wd
-            U[:, j + 2] += wdd
+            delays = station_delays(model, getattr(d, 'speed', None))   # [0]: one column
+            U[:, j:j + 3 * delays.size] += station_rows(d.sample, t, delays)
         else:
             if d.channel not in input_names:
                 raise ValueError(f'unknown input channel {d.channel!r}; the model has '

@@ -742,8 +742,7 @@ def _aerodynamics(src, deck_path, bending_only, say, timings, gap_fill=True,
     # rigid translations (the SUPORT plunge): zero eigenvalue, no rotation at any grid
     translations = [i for i in range(nm) if lam[i] == 0.0 and np.max(np.abs(
         phi.reshape(-1, 6, nm)[:, 3:, i])) < 1e-9 * np.max(np.abs(phi[:, i]))]
-    box_id = np.concatenate([m.wid + np.arange(m.n_boxes) for m in deck.macroelements])
-    w_fem, w_gust = (deck.pressure_weights(boxes, box_id, kind) if deck.cpfact else None
+    w_fem, w_gust = (deck.pressure_weights(boxes, kind) if deck.cpfact else None
                      for kind in ('FEM', 'GUST'))
     Qhh_all = generalized_forces(Qjj, k_all, b, boxes, H_load, H_col, D_col, phi,
                                  weights=w_fem, translations=translations)
@@ -829,14 +828,9 @@ def _spline_function(src, deck_path, boxes, bending_only):
     """
     from ..aero.splines import beam_spline, rigid_spline, surface_spline
     deck, grids = src.deck, src.grids
-    box_id = np.concatenate([m.wid + np.arange(m.n_boxes) for m in deck.macroelements]) \
-        if deck.macroelements else np.zeros(0, int)
     owner = np.full(boxes.n, -1)
     for s_i, s in enumerate(deck.splines):
-        mask = boxes.select(s.labels)
-        if s.boxes is not None:
-            mask &= np.array([bool(lab in s.boxes and b in s.boxes[lab])
-                              for lab, b in zip(boxes.label, box_id)])
+        mask = deck.panel_mask(boxes, s.labels, s.boxes)
         if np.any(owner[mask] >= 0):
             raise BulkError(f'boxes of {s.labels} are splined twice', deck_path,
                             s.source or f'SPLINE {s.eid}')

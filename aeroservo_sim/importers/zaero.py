@@ -157,7 +157,23 @@ class ZaeroDeck:
     unsupported_splines: list = field(default_factory=list)   # cards of NOT_SUPPORTED
     cpfact: list = field(default_factory=list)    # CPFACT as CpFactor (or why it is not read)
 
-    def pressure_weights(self, boxes, box_id, kind):
+    def box_ids(self):
+        """The box id of each box, in the order of the macroelements' boxes (a CAERO7's from
+        its WID, chordwise first).
+        """
+        if not self.macroelements:
+            return np.zeros(0, int)
+        return np.concatenate([m.wid + np.arange(m.n_boxes) for m in self.macroelements])
+
+    def panel_mask(self, boxes, labels, ids):
+        """The boxes of a panel list ``(labels, {label: box ids} or None)``."""
+        mask = boxes.select(labels)
+        if ids is not None:
+            mask &= np.array([bool(lab in ids and b in ids[lab])
+                              for lab, b in zip(boxes.label, self.box_ids())])
+        return mask
+
+    def pressure_weights(self, boxes, kind):
         """The CPFACT factor of each box (1 where none applies) for the forces of ``kind``
         (``'FEM'``: the structural modes', ``'GUST'``: the gust's).
         """
@@ -165,14 +181,9 @@ class ZaeroDeck:
         for f in self.cpfact:
             if isinstance(f, BulkError):
                 raise f
-            if f.kind != kind:
-                continue
-            for labels, ids in f.panels:
-                mask = boxes.select(labels)
-                if ids is not None:
-                    mask &= np.array([bool(lab in ids and b in ids[lab])
-                                      for lab, b in zip(boxes.label, box_id)])
-                w[mask] *= f.factor
+            if f.kind == kind:
+                for labels, ids in f.panels:
+                    w[self.panel_mask(boxes, labels, ids)] *= f.factor
         return w
 
     def first(self, name, required=True):

@@ -48,6 +48,8 @@ def station_delays(model, speed):
     stations = model.aero.gust_stations
     if stations is None:
         return np.zeros(1)
+    if speed is None:
+        raise ValueError('a gust on a model with gust stations needs its airspeed (speed)')
     return np.asarray(stations, float) / float(speed)
 
 

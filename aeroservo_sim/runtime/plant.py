@@ -327,8 +327,7 @@ class PlantCore:
         self.y_next = None
         self.pause_at = None
         if self._gust_line is not None:
-            self._gust_line.reset()
-            self._gust_line_k = None
+            self._make_gust_line()
         if self.changes:
             self.set_speed(self.start_speed)
             if self.on_change is not None:        # (the node's speed parameter follows)
