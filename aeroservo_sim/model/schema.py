@@ -456,6 +456,8 @@ def _initial(r, iraw, names):
 
 def _inputs(r, iraw, names):
     """``inputs``: external generalized forces ``{name, unit, force}``."""
+    if not isinstance(iraw, list):
+        r.fail('inputs', f'expected a list of {{name, unit, force}}, got {type(iraw).__name__}')
     inputs = []
     for i, inp in enumerate(iraw):
         field_ = f'inputs[{i}]'
